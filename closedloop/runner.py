@@ -1,0 +1,180 @@
+"""The closed-loop runner: one flight of plant + cascade in simulated time, no I/O.
+
+    trace = run(airframe="iris", cascade="smc-aladrc", reference="spiral", disturbance="eq38",
+                control_hz=500, physics_hz=1000, duration_s=20, seed=0)
+
+`mode="paper-literal"` flies the paper's eq. 8 taken literally (decoupled virtual inputs, nothing
+saturating) with the `paper-table` gains: a reproduction of the paper's figures, not a flight.
+The runner measures the plant's true state (optionally with seeded noise): it tests the control
+law, not an estimator.
+"""
+from __future__ import annotations
+
+import gc
+import random
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from quadcommon.airframe import Airframe, load_airframe
+from quadcommon.frames import quat_to_euler
+from flightstack.control.cascade import Cascade, Measurement, Reference, check_cascade
+from flightstack.control.gains import CascadeGains, load_preset
+from sitl import disturbances
+from sitl.plant import LiteralPlant, Plant, Status
+from closedloop.cases import CASES
+
+MODES = ("physical", "paper-literal")
+DIVERGED_ERROR_M = 20.0
+_ZERO6 = (0.0,) * 6
+
+
+@dataclass
+class Trace:
+    """Time series of one run, sampled once per control tick (after the tick's command)."""
+    meta: dict
+    status: str                 # "ok", or why the run stopped: nan_value, diverged, over_spin
+    t: np.ndarray               # s, shape (n,)
+    pos: np.ndarray             # ENU m, (n, 3)
+    vel: np.ndarray             # ENU m/s, (n, 3)
+    att: np.ndarray             # roll, pitch, yaw rad, (n, 3)
+    ref_pos: np.ndarray         # raw reference, ENU m, (n, 3)
+    ref_yaw: np.ndarray         # rad, (n,)
+    target_att: np.ndarray      # attitude reference the inner loop tracked, rad, (n, 3)
+    thrust_n: np.ndarray        # per-motor thrust over the interval, N, (n, 4)
+    saturated: np.ndarray       # bool, (n,)
+    z3: np.ndarray              # LESO total-disturbance estimates, x y z roll pitch yaw, (n, 6)
+    dist_true: np.ndarray       # injected disturbance accelerations, (n, 6)
+    gains_kp: np.ndarray = field(default=None)   # position Kp per axis, (n, 3)
+
+    @property
+    def diverged(self) -> bool:
+        return self.status != "ok"
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.pos - self.ref_pos
+
+
+def _reference(ref) -> tuple[Callable[[float], Reference], float | None, str | None]:
+    if callable(ref):
+        return ref, None, None
+    if isinstance(ref, str):
+        if ref not in CASES:
+            raise ValueError(f"unknown reference {ref!r}; expected one of {', '.join(CASES)} or a function")
+        c = CASES[ref]
+        return c.reference, c.duration_s, c.disturbance
+    raise ValueError(f"reference must be a case name or a function of time, got {ref!r}")
+
+
+def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
+        reference: str | Callable[[float], Reference] = "spiral",
+        disturbance: str | disturbances.Disturbance | None = None,
+        control_hz: float = 500.0, physics_hz: float = 1000.0, duration_s: float | None = None,
+        seed: int = 0, *, gain_scale: float = 1.0, mode: str = "physical",
+        gains: str | CascadeGains | None = None, noise_pos_m: float = 0.0,
+        noise_att_rad: float = 0.0, ground: bool = False) -> Trace:
+    """Fly one closed loop. `reference` is a case name (spiral, spiral-wind, spiral-wind-noyaw,
+    step, hover: it also sets the default disturbance and duration) or a function t -> Reference.
+    `disturbance` is a name, a Disturbance, or None for the case's own.
+
+    The paper's vehicle starts at rest at the origin in free air, so by default there is no
+    ground; `ground=True` adds it (z = 0, see sitl.plant)."""
+    check_cascade(cascade)
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+    af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    ref_fn, case_duration, case_dist = _reference(reference)
+    duration_s = duration_s if duration_s is not None else (case_duration or 20.0)
+    if isinstance(disturbance, disturbances.Disturbance):
+        dist = disturbance
+    else:
+        dist = disturbances.from_name(disturbance or case_dist or "none", seed)
+    literal = mode == "paper-literal"
+    if gains is None:
+        gains = "paper-table" if literal else af.name
+    g = gains if isinstance(gains, CascadeGains) else load_preset(gains)
+    if gain_scale != 1.0:
+        g = CascadeGains(**{**g.__dict__, "pos_gain_scale": gain_scale})
+    ratio = physics_hz / control_hz
+    n_sub = int(round(ratio))
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
+        raise ValueError(f"physics rate ({physics_hz:g} Hz) must be an integer multiple of the "
+                         f"control rate ({control_hz:g} Hz)")
+    ctl = Cascade(af, g, cascade, control_hz, literal=literal)
+    plant = LiteralPlant(af, dist, physics_hz) if literal else Plant(af, dist, physics_hz, ground=ground)
+    if not literal:
+        plant.motors.reset(af.hover_thrust_n)   # at rest in the air: motors already at hover
+    rng = random.Random(seed)
+    noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
+
+    lesos = [c.leso for c in ctl.pos + ctl.att if hasattr(c, "leso")] or None
+    kp_src = [getattr(c, "adapt", c) for c in ctl.pos]
+    n = int(round(duration_s * control_hz))
+    dt = 1.0 / control_hz
+    rows = []
+    append = rows.append
+    status = "ok"
+    with _cyclic_gc_paused():
+        for k in range(n):
+            t = k * dt
+            s = plant.s
+            if literal:
+                meas = Measurement((s[0], s[1], s[2]), (s[6], s[7], s[8]), (s[3], s[4], s[5]),
+                                   (s[9], s[10], s[11]))
+            else:
+                meas = Measurement((s[0], s[1], s[2]), (s[3], s[4], s[5]),
+                                   quat_to_euler((s[6], s[7], s[8], s[9])), (s[10], s[11], s[12]))
+            if noisy:
+                gauss = rng.gauss
+                meas = meas._replace(
+                    pos=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos),
+                    att=tuple(v + gauss(0.0, noise_att_rad) for v in meas.att))
+            ref = ref_fn(t)
+            if k == 0:
+                ctl.reset(meas)
+            cmd = ctl.update(meas, ref)
+            for _ in range(n_sub):
+                plant.step(cmd)
+            if plant.status is not Status.OK:
+                status = plant.status.value
+            thrust = plant.motors.mean_n if not literal else ctl.thrust_cmd_n
+            append((t, meas.pos, meas.vel, meas.att, ref.pos, ref.yaw, ctl.target_att, tuple(thrust),
+                    ctl.saturated, [o.z3 for o in lesos] if lesos else _ZERO6,
+                    plant.last_disturbance, [o.kp for o in kp_src]))
+            if status != "ok":
+                break
+            if (abs(meas.pos[0] - ref.pos[0]) > DIVERGED_ERROR_M or abs(meas.pos[1] - ref.pos[1]) > DIVERGED_ERROR_M
+                    or abs(meas.pos[2] - ref.pos[2]) > DIVERGED_ERROR_M):
+                status = "diverged"
+                break
+    meta = dict(airframe=af.name, controller=cascade, gain_scale=gain_scale, mode=mode,
+                rate_hz=control_hz, physics_hz=physics_hz, duration_s=duration_s, seed=seed,
+                disturbance=dist.describe(), gains=g.name,
+                case=reference if isinstance(reference, str) else getattr(reference, "__name__", "custom"))
+    return _trace(meta, status, rows)
+
+
+@contextmanager
+def _cyclic_gc_paused():
+    """The loop allocates a few small objects per tick and keeps them all (the trace); the cyclic
+    garbage collector would rescan that growing heap again and again (about 10 % of the run) for
+    cycles there are none of. Reference counting still frees everything else."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _trace(meta: dict, status: str, rows: list) -> Trace:
+    cols = list(zip(*rows)) if rows else [()] * 12
+    arr = lambda i, w: np.array(cols[i], dtype=float).reshape(-1, w) if w > 1 else np.array(cols[i], dtype=float)
+    return Trace(meta=meta, status=status, t=arr(0, 1), pos=arr(1, 3), vel=arr(2, 3), att=arr(3, 3),
+                 ref_pos=arr(4, 3), ref_yaw=arr(5, 1), target_att=arr(6, 3), thrust_n=arr(7, 4),
+                 saturated=np.array(cols[8], dtype=bool), z3=arr(9, 6), dist_true=arr(10, 6),
+                 gains_kp=arr(11, 3))

@@ -1,0 +1,224 @@
+"""Reading YAML data files with errors that name the file, the field and the line.
+
+A `Section` wraps one mapping of a loaded file. Its getters check type and range and raise
+`ConfigError` with a one-line message such as::
+
+    airframes/iris.yaml:4: mass_kg: must be > 0, got -1.5
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A data or configuration file (or value) is unusable; the message says where and why."""
+
+
+@dataclass(frozen=True)
+class _Node:
+    value: Any
+    line: int  # 1-based line of the value in its file
+
+
+def _scalar(node: yaml.ScalarNode) -> Any:
+    loader = yaml.SafeLoader("")
+    try:
+        return loader.construct_object(node)
+    finally:
+        loader.dispose()
+
+
+def _to_plain(node: yaml.Node) -> Any:
+    if isinstance(node, yaml.MappingNode):
+        out: dict[str, _Node] = {}
+        for key_node, value_node in node.value:
+            key = str(_scalar(key_node)) if isinstance(key_node, yaml.ScalarNode) else str(key_node)
+            if key in out:
+                raise ConfigError(f"line {key_node.start_mark.line + 1}: {key}: duplicate key")
+            out[key] = _Node(_to_plain(value_node), value_node.start_mark.line + 1)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_Node(_to_plain(v), v.start_mark.line + 1) for v in node.value]
+    return _scalar(node)
+
+
+def load_text(text: str, source: str) -> "Section":
+    """Parse YAML text into a root `Section`; `source` names it in messages."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{source}:{mark.line + 1}" if mark is not None else source
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{where}: not valid YAML: {problem}") from None
+    if root is None:
+        raise ConfigError(f"{source}: file is empty")
+    try:
+        data = _to_plain(root)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}:{str(exc)[5:]}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}:1: expected a mapping of keys at the top level")
+    return Section(data, source, "", 1)
+
+
+def load_file(path: str | Path) -> "Section":
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    return load_text(text, str(path))
+
+
+_MISSING = object()
+
+
+class Section:
+    """One mapping from a data file, with checked getters. Unused keys can be reported."""
+
+    def __init__(self, data: dict[str, _Node], source: str, prefix: str, line: int):
+        self._data = data
+        self.source = source
+        self.prefix = prefix
+        self.line = line
+        self._used: set[str] = set()
+
+    # -- error helpers -------------------------------------------------------------------
+    def _name(self, key: str) -> str:
+        return f"{self.prefix}{key}"
+
+    def error(self, key: str, problem: str) -> ConfigError:
+        node = self._data.get(key)
+        line = node.line if node is not None else self.line
+        return ConfigError(f"{self.source}:{line}: {self._name(key)}: {problem}")
+
+    def keys(self) -> list[str]:
+        return list(self._data)
+
+    def has(self, key: str) -> bool:
+        return key in self._data
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        if key not in self._data:
+            if default is _MISSING:
+                raise self.error(key, "missing required key")
+            return default
+        self._used.add(key)
+        return _strip(self._data[key].value)
+
+    # -- typed getters ------------------------------------------------------------------
+    def number(self, key: str, default: Any = _MISSING, *, lo: float | None = None,
+               hi: float | None = None, lo_open: bool = False, allow_inf: bool = False) -> float:
+        value = self.raw(key, default)
+        return check_number(value, lambda p: self.error(key, p), lo=lo, hi=hi,
+                            lo_open=lo_open, allow_inf=allow_inf)
+
+    def integer(self, key: str, default: Any = _MISSING, *, lo: int | None = None,
+                hi: int | None = None) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be an integer, got {value!r}")
+        if lo is not None and value < lo:
+            raise self.error(key, f"must be >= {lo}, got {value}")
+        if hi is not None and value > hi:
+            raise self.error(key, f"must be <= {hi}, got {value}")
+        return value
+
+    def string(self, key: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {value!r}")
+        if choices is not None:
+            choices = list(choices)
+            if value not in choices:
+                raise self.error(key, f"unknown name {value!r}; expected one of {', '.join(choices)}")
+        return value
+
+    def boolean(self, key: str, default: Any = _MISSING) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {value!r}")
+        return value
+
+    def vector(self, key: str, n: int, default: Any = _MISSING, **limits: Any) -> tuple[float, ...]:
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        return tuple(check_number(v, lambda p: self.error(key, p), **limits) for v in value)
+
+    def section(self, key: str, default: Any = _MISSING) -> "Section":
+        if key not in self._data:
+            if default is _MISSING:
+                raise self.error(key, "missing required section")
+            return Section({}, self.source, f"{self._name(key)}.", self.line)
+        node = self._data[key]
+        self._used.add(key)
+        if not isinstance(node.value, dict):
+            raise self.error(key, "must be a mapping of keys")
+        return Section(node.value, self.source, f"{self._name(key)}.", node.line)
+
+    def sections(self, key: str) -> list["Section"]:
+        """A list of mappings under `key`."""
+        if key not in self._data:
+            raise self.error(key, "missing required list")
+        node = self._data[key]
+        self._used.add(key)
+        if not isinstance(node.value, list):
+            raise self.error(key, "must be a list")
+        out = []
+        for i, item in enumerate(node.value):
+            if not isinstance(item.value, dict):
+                raise ConfigError(f"{self.source}:{item.line}: {self._name(key)}[{i}]: must be a mapping of keys")
+            out.append(Section(item.value, self.source, f"{self._name(key)}[{i}].", item.line))
+        return out
+
+    def allow_only(self, *allowed: str) -> None:
+        """Raise for the first key not in `allowed`, suggesting the closest known key. Call it
+        before the getters, so that a typo reads as a typo and not as a missing key."""
+        import difflib
+        for key in self._data:
+            if key not in allowed:
+                near = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {near[0]}?)" if near else f"; expected {', '.join(allowed)}"
+                raise self.error(key, f"unknown key{hint}")
+
+    def reject_unknown(self) -> None:
+        """Raise for the first key that no getter asked for (catches typos such as `mas_kg`)."""
+        for key in self._data:
+            if key not in self._used:
+                raise self.error(key, "unknown key")
+
+
+def _strip(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _strip(v.value) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_strip(v.value) for v in value]
+    return value
+
+
+def check_number(value: Any, err, *, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False, allow_inf: bool = False) -> float:
+    """Check that `value` is a real number in range; `err(problem)` builds the exception."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, str) and value.strip().lower() in ("nan", ".nan"):
+            raise err("must be a finite number, got NaN")
+        raise err(f"must be a number, got {value!r}")
+    value = float(value)
+    if math.isnan(value):
+        raise err("must be a finite number, got NaN")
+    if math.isinf(value) and not allow_inf:
+        raise err(f"must be a finite number, got {value}")
+    if lo is not None and (value <= lo if lo_open else value < lo):
+        raise err(f"must be {'>' if lo_open else '>='} {lo:g}, got {value:g}")
+    if hi is not None and value > hi:
+        raise err(f"must be <= {hi:g}, got {value:g}")
+    return value
