@@ -30,7 +30,9 @@ def test_packages_do_not_import_each_other(pkg, forbidden):
     assert not bad, f"{pkg} imports {forbidden} or closedloop: {bad}"
 
 
-PURE = ["flightstack/control", "sitl/dynamics.py", "sitl/motors.py", "sitl/plant.py",
+PURE = ["flightstack/control", "flightstack/mission", "flightstack/commander.py", "flightstack/navigator.py",
+        "flightstack/core.py", "flightstack/params.py", "flightstack/offboard.py", "flightstack/estimator.py",
+        "sitl/dynamics.py", "sitl/motors.py", "sitl/plant.py", "sitl/sensors.py",
         "sitl/disturbances.py", "quadcommon"]
 
 

@@ -1,0 +1,96 @@
+"""The whole flight controller core (commander, navigator, cascade) flying the plant in one
+process, in simulated time, without sockets: the pure layers of both processes wired directly.
+
+The SITL pair does the same over MAVLink; this harness tests the vehicle logic at full speed.
+"""
+from __future__ import annotations
+
+from quadcommon.airframe import load_airframe
+from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd
+from quadcommon.geodesy import DEFAULT_HOME, Home
+from flightstack.control.gains import load_preset
+from flightstack.core import FlightCore, GpsFix
+from flightstack.estimator import TruthSample
+from flightstack.params import build_registry
+from sitl import disturbances
+from sitl.plant import Plant
+
+
+class InProcessVehicle:
+    def __init__(self, airframe: str = "iris", cascade: str = "smc-aladrc", rate_hz: float = 500.0,
+                 physics_hz: float = 1000.0, disturbance: str | None = None, seed: int = 0):
+        self.af = load_airframe(airframe)
+        gains = load_preset(self.af.name)
+        self.params = build_registry(gains, cascade)
+        self.home = Home(*DEFAULT_HOME)
+        self.core = FlightCore(self.af, gains, self.params, rate_hz, self.home)
+        self.plant = Plant(self.af, disturbances.from_name(disturbance or "none", seed), physics_hz)
+        self.n_sub = int(round(physics_hz / rate_hz))
+        self.period_us = int(round(1e6 / rate_hz))
+        self.time_us = 0
+        self.events = []
+
+    @property
+    def t(self) -> float:
+        return self.time_us * 1e-6
+
+    def step(self) -> None:
+        s = self.plant.snapshot()
+        self.core.on_truth(TruthSample(self.time_us, quat_enu_flu_to_ned_frd(s.quat_enu_flu),
+                                       flu_to_frd(s.rates_flu_rad_s), enu_to_ned(s.pos_enu_m),
+                                       enu_to_ned(s.vel_enu_m_s)))
+        if self.time_us % 100_000 == 0:
+            n, e, d = enu_to_ned(s.pos_enu_m)
+            lat, lon, alt = self.home.to_global(n, e, d)
+            self.core.on_gps(GpsFix(self.time_us, 3, lat, lon, alt, enu_to_ned(s.vel_enu_m_s), 0.3, 0.4, 10))
+        out = self.core.tick(self.time_us)
+        cmd = out.controls if out.armed else [0.0] * 4
+        for _ in range(self.n_sub):
+            self.plant.step(cmd)
+        self.time_us += self.period_us
+        self.events.extend(self.core.take_events())
+
+    def run_for(self, seconds: float, until=None) -> bool:
+        """Step for `seconds` of simulated time, or until `until(self)` is true (returns True)."""
+        end = self.time_us + int(seconds * 1e6)
+        while self.time_us < end:
+            self.step()
+            if until is not None and until(self):
+                return True
+        return until is None
+
+    @property
+    def pos(self):
+        return tuple(self.plant.s[0:3])
+
+
+class InProcessMission:
+    """A mission for the in-process vehicle (what the MAVLink mission manager does over the
+    air: hold items, hand the commander a MissionBehaviour)."""
+
+    def __init__(self, vehicle: InProcessVehicle, items, trajectory: int = 0):
+        from flightstack.modes import Mode
+        self.v = vehicle
+        self.items = tuple(items)
+        self.current = 0
+        self.behaviour_obj = None
+        vehicle.params.set("MIS_TRAJ", trajectory)
+        vehicle.core.commander.providers[Mode.MISSION] = self
+
+    def available(self):
+        return None if self.items else "no mission"
+
+    def behaviour(self, t, state):
+        from flightstack.mission.executor import MissionBehaviour, to_targets
+        core = self.v.core
+        home = core.commander.home or state.pos
+        b = MissionBehaviour(t, state, core.params, to_targets(self.items, core.geo_home, home),
+                             self.current, int(core.params.get("MIS_TRAJ")), core.commander.ground_z, home)
+        self.behaviour_obj = b
+        return b
+
+    def start(self):
+        from flightstack.modes import Mode
+        c = self.v.core.commander
+        r = c.set_mode(self.v.t, self.v.core.state, Mode.MISSION)
+        return r if not r.ok else c.arm(self.v.t, self.v.core.state, self.v.core.readiness())

@@ -1,0 +1,83 @@
+"""pymavlink set-up (MAVLink 2, common dialect) and datagram decoding.
+
+Each UDP datagram is parsed on its own: whatever it holds (several frames, garbage, a truncated
+frame) is decoded, bad bytes are counted, and nothing carries over into the next datagram.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+SYSTEM_ID = 1
+AUTOPILOT_COMPONENT = 1
+
+
+class Codec:
+    """One MAVLink endpoint (sequence numbers, optional signing) for encoding and decoding."""
+
+    def __init__(self, system: int = SYSTEM_ID, component: int = AUTOPILOT_COMPONENT):
+        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.mav.robust_parsing = True
+        self.bad_frames = 0
+
+    def encode(self, msg) -> bytes:
+        return msg.pack(self.mav)
+
+    def decode(self, data: bytes) -> list:
+        """Valid messages in one datagram (bad frames counted, partial frames dropped)."""
+        mav = self.mav
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:   # pymavlink raises plain exceptions on some malformed headers
+            msgs = []
+            self.bad_frames += 1
+        # A datagram is a whole unit: drop any partial frame left in pymavlink's buffer.
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        out = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.bad_frames += 1
+            else:
+                out.append(m)
+        return out
+
+    def frames(self, data: bytes) -> list[tuple[int, bytes]]:
+        """(message id, frame) for each MAVLink 2 frame of a datagram, by the header's length
+        byte only; decode the frames you need with `decode_frame`. On the sim link this lets the
+        flight controller skip decoding what it does not use (HIL_SENSOR's IMU, at ~6 us each
+        tick). Anything that is not a well-formed sequence of v2 frames goes to `decode`."""
+        out = []
+        i, n = 0, len(data)
+        while i < n:
+            if n - i < 12 or data[i] != 0xFD:
+                return []
+            length = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+            if i + length > n:
+                return []
+            out.append((data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16), data[i:i + length]))
+            i += length
+        return out
+
+    def decode_frame(self, frame: bytes):
+        """One frame through pymavlink (CRC, signature, unpacking); None if it is bad."""
+        try:
+            return self.mav.decode(bytearray(frame))
+        except Exception:
+            self.bad_frames += 1
+            return None
+
+    def set_signing(self, key: bytes | None, allow_unsigned: bool = False) -> None:
+        """MAVLink 2 signing: sign what we send; refuse unsigned or badly signed input."""
+        s = self.mav.signing
+        s.secret_key = key
+        s.sign_outgoing = key is not None
+        s.allow_unsigned_callback = (lambda mav, msg_id: True) if allow_unsigned else None
+        if key is not None:
+            import time
+            # signing timestamps are 10 us units since 2015-01-01
+            s.timestamp = int((time.time() - 1420070400) * 1e5)

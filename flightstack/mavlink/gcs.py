@@ -1,0 +1,350 @@
+"""The GCS side of the flight controller: links, message dispatch, streams, and the answers
+ground stations expect (handshake, commands, parameters, missions, FTP refusal, ping)."""
+from __future__ import annotations
+
+import math
+
+from quadcommon.frames import ned_to_enu
+from flightstack.core import FlightCore
+from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
+from flightstack.mavlink import commands as cmds
+from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
+from flightstack.mavlink.links import Link
+from flightstack.mavlink.paramproto import ParamProtocol
+from flightstack.mavlink.telemetry import (DEFAULT_RATES, ID_TO_STREAM, Telemetry, command_ack,
+                                            statustext)
+
+M = mavlink
+HEARTBEAT_FLOOR_S = 1.0          # wall-clock floor: a heartbeat at least this often on every link
+GCS_TYPES = {M.MAV_TYPE_GCS}
+FTP_NAK = 129
+FTP_ERR_FILE_NOT_FOUND = 10
+
+
+def setpoint_from_message(m):
+    """(Setpoint, None) from SET_POSITION_TARGET_LOCAL_NED, or (None, why). Masked fields are
+    ignored; used ones must be finite. NED in, ENU out."""
+    from flightstack.offboard import Setpoint
+    from quadcommon.frames import ned_to_enu, yaw_ned_to_enu
+    mask = m.type_mask
+    fields = {}
+    groups = (("pos", 0x7, (m.x, m.y, m.z)), ("vel", 0x38, (m.vx, m.vy, m.vz)),
+              ("acc", 0x1C0, (m.afx, m.afy, m.afz)))
+    for name, bits, vals in groups:
+        if mask & bits == bits:
+            fields[name] = None
+        elif mask & bits:
+            return None, f"{name}: give all three axes or none (type_mask 0x{mask:x})"
+        elif not all(math.isfinite(v) for v in vals):
+            return None, f"{name} is not finite"
+        else:
+            fields[name] = ned_to_enu(vals)
+    if mask & 0x200:
+        return None, "force setpoints are not supported"
+    yaw = None if mask & 0x400 else m.yaw
+    rate = None if mask & 0x800 else m.yaw_rate
+    if yaw is not None and not math.isfinite(yaw) or rate is not None and not math.isfinite(rate):
+        return None, "yaw is not finite"
+    if fields["pos"] is None and fields["vel"] is None:
+        return None, "a position or a velocity is required"
+    return Setpoint(fields["pos"], fields["vel"], fields["acc"],
+                    None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
+
+
+class GcsServer:
+    def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None):
+        self.core = core
+        self.codec = Codec()
+        if signing_key is not None:
+            self.codec.set_signing(signing_key)
+        self.telemetry = Telemetry(core)
+        self.links = [Link.open(u, DEFAULT_RATES) for u in urls]
+        self.params = ParamProtocol(core.params)
+        self.commands = cmds.CommandHandler(self)
+        self.mission = None                 # the mission manager, when one is attached
+        self.offboard = None                # the offboard setpoint store, when one is attached
+        self.on_param_storage = None        # callable(op) -> Reply, set by the app (file I/O)
+        self.on_param_changed = None        # callable(), set by the app (persistence)
+        self.on_rejected = None             # callable(type, exc), set by the app (logging)
+        self._home_sent_version = -1
+        self.rejected = 0
+        self._after_ack: list = []          # messages a command asked for, sent after its ACK
+        self._last_sp_warning = -1e9
+        self.last_gcs_heartbeat = None      # wall time of the newest GCS heartbeat on any link
+        self.now = 0.0
+
+    # -- sending -------------------------------------------------------------------------
+    def encode(self, msg) -> bytes:
+        return self.codec.encode(msg)
+
+    def broadcast(self, msg, now: float) -> None:
+        data = self.encode(msg)
+        for link in self.links:
+            link.send(data, now)
+
+    def reply(self, link: Link, addr, msg) -> None:
+        link.send_to(addr, self.encode(msg))
+
+    def say(self, event: Event, now: float) -> None:
+        for m in statustext(int(event.severity), event.text):
+            self.broadcast(m, now)
+
+    # -- geometry helpers ----------------------------------------------------------------
+    def home_amsl(self) -> float:
+        home = self.core.commander.home
+        return self.core.geo_home.alt_m + (home[2] if home else 0.0)
+
+    def local_enu(self, lat: float, lon: float, alt_amsl: float):
+        return ned_to_enu(self.core.geo_home.to_local(lat, lon, alt_amsl))
+
+    # -- receiving -----------------------------------------------------------------------
+    def sockets(self):
+        return [link.sock for link in self.links]
+
+    def poll(self, link: Link, now: float) -> None:
+        self.now = now
+        for data, addr in link.receive(now):
+            for m in self.codec.decode(data):
+                try:
+                    self.dispatch(m, link, addr, now)
+                except (ValueError, TypeError, OverflowError, AttributeError, IndexError) as exc:
+                    # A field pymavlink decoded but we cannot use (NaN where an int belongs, ...)
+                    self.rejected += 1
+                    self.reply(link, addr, statustext(int(Severity.WARNING),
+                                                      f"Rejected {m.get_type()}: {exc}")[0])
+                    if self.on_rejected is not None:
+                        self.on_rejected(m.get_type(), exc)
+
+    def _for_us(self, m) -> bool:
+        ts = getattr(m, "target_system", 0)
+        tc = getattr(m, "target_component", 0)
+        return ts in (0, SYSTEM_ID) and tc in (0, AUTOPILOT_COMPONENT)
+
+    def dispatch(self, m, link: Link, addr, now: float) -> None:
+        t = m.get_type()
+        peer = link.peers.get(addr)
+        if peer is not None:
+            peer.system, peer.component = m.get_srcSystem(), m.get_srcComponent()
+        if t == "HEARTBEAT":
+            if peer is not None:
+                peer.mav_type = m.type
+                peer.last_heartbeat = now
+            if m.type in GCS_TYPES:
+                self.last_gcs_heartbeat = now
+            return
+        if not self._for_us(m):
+            return
+        if t.startswith("MISSION_"):
+            if self.mission is not None:
+                self.mission.handle(m, link, addr, now)
+            elif t == "MISSION_REQUEST_LIST":
+                self.reply(link, addr, M.MAVLink_mission_count_message(
+                    m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type))
+            return
+        handler = getattr(self, "on_" + t.lower(), None)
+        if handler is not None:
+            handler(m, link, addr, now)
+
+    def on_command_long(self, m, link, addr, now):
+        self._command(cmds.from_long(m), link, addr)
+
+    def on_command_int(self, m, link, addr, now):
+        self._command(cmds.from_int(m), link, addr)
+
+    def _command(self, c: cmds.Command, link, addr) -> None:
+        reply = self.commands.handle(c, link, addr)
+        # the ACK goes first: a requested message follows it (MAVSDK waits for the ACK)
+        self.reply(link, addr, command_ack(c.command, reply.result, c.source[0], c.source[1]))
+        for m in self._after_ack:
+            self.reply(link, addr, m)
+        self._after_ack = []
+        if reply.reason:
+            sev = Severity.CRITICAL if reply.result in (Result.DENIED, Result.TEMPORARILY_REJECTED) \
+                else Severity.WARNING
+            self.say(Event(sev, reply.reason), self.now)
+
+    def on_set_mode(self, m, link, addr, now):
+        # QGC changes PX4 modes with this message; it has no ACK (the heartbeat confirms).
+        if not m.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.say(Event(Severity.WARNING, "SET_MODE ignored: only custom (PX4) modes are supported"), now)
+            return
+        main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
+        reply = self.commands.set_mode(main, sub)
+        if reply.reason:
+            self.say(Event(Severity.CRITICAL, reply.reason), now)
+
+    # -- parameters ----------------------------------------------------------------------
+    def on_param_request_list(self, m, link, addr, now):
+        self.params.request_list(link)
+
+    def on_param_request_read(self, m, link, addr, now):
+        msg, err = self.params.read(m.param_id, m.param_index)
+        if msg is not None:
+            self.reply(link, addr, msg)
+        else:
+            self.reply(link, addr, statustext(int(Severity.WARNING), err)[0])
+
+    def on_param_set(self, m, link, addr, now):
+        msg, err, changed = self.params.set(m.param_id, m.param_value)
+        if msg is not None:
+            link.send(self.encode(msg), now)       # broadcast on the link, as the spec asks
+        if err:
+            self.say(Event(Severity.WARNING, err), now)
+        elif self.on_param_changed is not None:
+            self.on_param_changed()
+
+    def param_storage(self, op: int) -> Reply:
+        if self.on_param_storage is None:
+            return Reply(Result.FAILED, "Parameter storage is not available")
+        return self.on_param_storage(op)
+
+    # -- requested messages and intervals -----------------------------------------------
+    def request_message(self, msg_id: int, link, addr) -> Reply:
+        tel = self.telemetry
+        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            msgs = [tel.autopilot_version()]
+        elif msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            hp = tel.home_position()
+            if hp is None:
+                return Reply(Result.TEMPORARILY_REJECTED, "")
+            msgs = [hp]
+        elif msg_id in ID_TO_STREAM:
+            msgs = tel.build(ID_TO_STREAM[msg_id])
+            if not msgs:
+                return Reply(Result.TEMPORARILY_REJECTED, "")
+        else:
+            return Reply(Result.UNSUPPORTED, "")
+        self._after_ack = list(msgs)
+        return ACCEPTED
+
+    def set_interval(self, link: Link, msg_id: int, interval_us: float) -> Reply:
+        name = ID_TO_STREAM.get(msg_id)
+        if name is None:
+            return Reply(Result.UNSUPPORTED, "")
+        if interval_us == 0:
+            link.rates[name] = DEFAULT_RATES[name]
+        elif interval_us < 0:
+            link.rates[name] = 0.0
+        else:
+            link.rates[name] = min(1e6 / interval_us, self.core.rate_hz)
+        link.next_due.pop(name, None)
+        link.next_any = 0.0
+        return ACCEPTED
+
+    def on_request_data_stream(self, m, link, addr, now):
+        # Legacy; tolerated: a start request at a rate speeds up the everyday streams to it.
+        if m.start_stop and m.req_message_rate > 0:
+            for name in ("ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD"):
+                link.rates[name] = max(link.rates.get(name, 0.0), float(min(m.req_message_rate, 50)))
+            link.next_any = 0.0
+
+    # -- missions and offboard (delegated) -----------------------------------------------
+    def mission_start(self, first) -> Reply:
+        if self.mission is None:
+            return Reply(Result.DENIED, "Mission start denied! No valid mission")
+        return self.mission.start(first)
+
+    def mission_set_current(self, seq) -> Reply:
+        if self.mission is None:
+            return Reply(Result.DENIED, "Set current denied: no mission")
+        return self.mission.set_current(seq)
+
+    def on_set_position_target_local_ned(self, m, link, addr, now):
+        if self.offboard is None:
+            return
+        if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            sp, why = None, f"frame {m.coordinate_frame} not supported (use MAV_FRAME_LOCAL_NED)"
+        else:
+            sp, why = setpoint_from_message(m)
+        if why:
+            self.rejected += 1
+            if self._last_sp_warning < now - 5.0:
+                self._last_sp_warning = now
+                self.say(Event(Severity.WARNING, f"Offboard setpoint rejected: {why}"), now)
+            return
+        self.offboard.accept(sp, now, self.core.time_us * 1e-6)
+
+    # -- small services ------------------------------------------------------------------
+    def on_ping(self, m, link, addr, now):
+        if m.target_system == 0:
+            self.reply(link, addr, M.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
+                                                          m.get_srcComponent()))
+
+    def on_timesync(self, m, link, addr, now):
+        if m.tc1 == 0:
+            self.reply(link, addr, M.MAVLink_timesync_message(self.core.time_us * 1000, m.ts1))
+
+    def on_file_transfer_protocol(self, m, link, addr, now):
+        # No MAVLink FTP here: refuse at once, so MAVProxy falls back to the parameter protocol
+        # after about a second instead of eleven.
+        p = bytes(m.payload)
+        seq = p[0] | (p[1] << 8)
+        session, opcode = p[2], p[3]
+        nak = bytearray(251)
+        nak[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        nak[2], nak[3], nak[4], nak[5] = session, FTP_NAK, 1, opcode
+        nak[12] = FTP_ERR_FILE_NOT_FOUND
+        self.reply(link, addr, M.MAVLink_file_transfer_protocol_message(
+            0, m.get_srcSystem(), m.get_srcComponent(), list(nak)))
+
+    # -- periodic work -------------------------------------------------------------------
+    def on_tick(self, now: float) -> None:
+        """Streams due at this simulated time, operator events, parameter lists."""
+        self.now = now
+        t = self.core.time_us * 1e-6
+        tel = self.telemetry
+        for link in self.links:
+            if t < link.next_any:
+                continue
+            rates, due = link.rates, link.next_due
+            soonest = float("inf")
+            for name, hz in rates.items():
+                if hz <= 0.0:
+                    continue
+                nd = due.get(name)
+                if nd is None or t >= nd - 1e-9:
+                    # next slot on the stream's own grid; skip slots already missed
+                    nd = (t if nd is None else nd) + 1.0 / hz
+                    if nd <= t:
+                        nd = t + 1.0 / hz
+                    due[name] = nd
+                    msgs = tel.build(name)
+                    if msgs:
+                        link.send(b"".join(self.encode(x) for x in msgs), now)
+                        if name == "HEARTBEAT":
+                            link.last_heartbeat_sent = now
+                if nd < soonest:
+                    soonest = nd
+            link.next_any = soonest - 1e-9
+        if self.core.commander.home_version != self._home_sent_version:
+            hp = tel.home_position()
+            if hp is not None:
+                self._home_sent_version = self.core.commander.home_version
+                self.broadcast(hp, now)
+        for ev in self.core.take_events():
+            self.say(ev, now)
+        self.flush_params(now)
+
+    def flush_params(self, now: float) -> None:
+        for link, msgs in self.params.pending():
+            for x in msgs:
+                link.send(self.encode(x), now)
+
+    def heartbeat_floor(self, now: float) -> None:
+        """Keep every link's heartbeat at >= 1 Hz of wall time, even while simulated time
+        stands still (before the plant connects) or runs slower than real time."""
+        data = None
+        for link in self.links:
+            if now - link.last_heartbeat_sent >= HEARTBEAT_FLOOR_S:
+                data = data or self.encode(self.telemetry.heartbeat_msg())
+                link.send(data, now)
+                link.last_heartbeat_sent = now
+
+    def gcs_lost(self, now: float) -> bool:
+        if self.last_gcs_heartbeat is None:
+            return False
+        return now - self.last_gcs_heartbeat > self.core.params.get("COM_DL_LOSS_T")
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()

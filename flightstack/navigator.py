@@ -1,0 +1,149 @@
+"""What to fly in each mode: behaviours that turn the mode and the vehicle state into the
+reference the cascade tracks (position, velocity and acceleration feed-forward, yaw), as
+functions of simulated time. World ENU; yaw ENU (from east, counter-clockwise), rad.
+
+Each behaviour has `reference(t)` (called every control tick, cheap) and `update(t, state)`
+(called at the navigator rate), which returns "done" when its job is finished.
+"""
+from __future__ import annotations
+
+import math
+
+from flightstack.control.cascade import Reference
+from flightstack.estimator import VehicleState
+from flightstack.params import ParamRegistry
+from flightstack.trajectory import Hold, Leg, leg_speed
+
+Vec3 = tuple[float, float, float]
+
+
+class Behaviour:
+    name = "idle"
+    wants_flight = False        # start the motors from the ground for this behaviour
+    traj = None
+    yaw = 0.0
+
+    def reference(self, t: float) -> Reference:
+        s = self.traj.sample(t)
+        return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
+
+    def update(self, t: float, state: VehicleState) -> str | None:
+        return None
+
+
+def stopping_point(state: VehicleState, a_max: float) -> Vec3:
+    """Where the vehicle stops if it brakes now at a_max (m/s^2)."""
+    p, v = state.pos, state.vel
+    k = 1.0 / (2.0 * a_max)
+    return (p[0] + v[0] * abs(v[0]) * k, p[1] + v[1] * abs(v[1]) * k, p[2] + v[2] * abs(v[2]) * k)
+
+
+class HoldBehaviour(Behaviour):
+    """Hold a point: where the vehicle stops if none is given, else fly there first."""
+    name = "hold"
+
+    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, target: Vec3 | None = None,
+                 yaw: float | None = None):
+        self.yaw = state.att[2] if yaw is None else yaw
+        if target is None:
+            self.traj = Hold(stopping_point(state, p.get("MPC_ACC_HOR")))
+        else:
+            v = leg_speed(state.pos, target, p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"),
+                          p.get("MPC_Z_VEL_MAX_DN"))
+            self.traj = Leg(state.pos, target, t, v, p.get("MPC_ACC_HOR"))
+
+    @property
+    def target(self) -> Vec3:
+        return self.traj.end
+
+
+class TakeoffBehaviour(Behaviour):
+    """Climb vertically to `alt_m` above the ground (home altitude) at MPC_TKO_SPEED."""
+    name = "takeoff"
+    wants_flight = True
+
+    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, ground_z: float, alt_m: float):
+        x, y, z = state.pos
+        self.yaw = state.att[2]
+        self.target = (x, y, ground_z + alt_m)
+        self.traj = Leg((x, y, z), self.target, t, p.get("MPC_TKO_SPEED"), p.get("MPC_ACC_VERT"))
+
+    def update(self, t: float, state: VehicleState) -> str | None:
+        if self.traj.done(t) and abs(state.pos[2] - self.target[2]) < 0.15:
+            return "done"
+        return None
+
+
+class LandBehaviour(Behaviour):
+    """Descend at MPC_Z_VEL_MAX_DN, then at MPC_LAND_SPEED below MPC_LAND_ALT1, over the point
+    where landing began (or `at`). The reference continues 1 m below the ground, so the vehicle
+    settles on it; the commander's land detector ends the behaviour."""
+    name = "land"
+
+    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, ground_z: float,
+                 at: Vec3 | None = None):
+        x, y, z = state.pos if at is None else (at[0], at[1], state.pos[2])
+        self.yaw = state.att[2]
+        slow_z = ground_z + p.get("MPC_LAND_ALT1")
+        below = ground_z - 1.0
+        a = p.get("MPC_ACC_VERT")
+        self.legs = []
+        start = (x, y, z)
+        if z > slow_z:
+            self.legs.append(Leg(start, (x, y, slow_z), t, p.get("MPC_Z_VEL_MAX_DN"), a))
+            start = (x, y, slow_z)
+            t = t + self.legs[-1].duration
+        self.legs.append(Leg(start, (x, y, below), t, p.get("MPC_LAND_SPEED"), a))
+        self.traj = self.legs[0]
+
+    def reference(self, t: float) -> Reference:
+        traj = self.legs[0] if not self.legs[0].done(t) else self.legs[-1]
+        s = traj.sample(t)
+        return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
+
+
+class RtlBehaviour(Behaviour):
+    """Return: climb to RTL_RETURN_ALT (if lower), fly home at cruise speed, land there."""
+    name = "rtl"
+
+    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, home: Vec3):
+        self.p = p
+        self.home = home
+        self.yaw = state.att[2]
+        x, y, z = state.pos
+        ret_z = max(z, home[2] + p.get("RTL_RETURN_ALT"))
+        self.phase = "climb"
+        self.land: LandBehaviour | None = None
+        if math.hypot(x - home[0], y - home[1]) < 1.0:
+            self.phase = "land"
+            self.land = LandBehaviour(t, state, p, home[2], at=home)
+            self.traj = None
+            return
+        a = p.get("MPC_ACC_VERT")
+        self.climb = Leg((x, y, z), (x, y, ret_z), t, p.get("MPC_Z_VEL_MAX_UP"), a)
+        t1 = t + self.climb.duration
+        self.back = Leg((x, y, ret_z), (home[0], home[1], ret_z), t1, p.get("MPC_XY_CRUISE"),
+                        p.get("MPC_ACC_HOR"))
+        self.traj = self.climb
+
+    def reference(self, t: float) -> Reference:
+        if self.land is not None:
+            return self.land.reference(t)
+        traj = self.climb if not self.climb.done(t) else self.back
+        s = traj.sample(t)
+        return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
+
+    def update(self, t: float, state: VehicleState) -> str | None:
+        if self.land is None and self.back.done(t):
+            self.phase = "land"
+            self.land = LandBehaviour(t, state, self.p, self.home[2], at=self.home)
+        return None
+
+
+class GroundIdle(Behaviour):
+    """Armed on the ground with nothing to fly: motors at idle."""
+    name = "idle"
+
+    def __init__(self, state: VehicleState):
+        self.yaw = state.att[2]
+        self.traj = Hold(state.pos)

@@ -1,0 +1,252 @@
+"""A small pymavlink ground station for scripts and tests: connect, command, and watch telemetry
+in simulated time (every message carries the vehicle's time_boot_ms or time_usec).
+
+    gcs = Gcs(14550)                       # listen where the vehicle sends (udpin)
+    gcs.wait_heartbeat()
+    gcs.command(400, 1)                    # arm -> MAV_RESULT
+    gcs.wait_for(lambda m: m.z < -2.4, "LOCAL_POSITION_NED", sim_timeout=20)
+
+A reader thread collects everything the vehicle sends; a second thread sends GCS heartbeats at
+1 Hz of wall time, as a real ground station does.
+"""
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from collections import deque
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+MODES = {"HOLD": (4, 3), "LOITER": (4, 3), "TAKEOFF": (4, 2), "LAND": (4, 6), "RTL": (4, 5),
+         "RETURN": (4, 5), "MISSION": (4, 4), "OFFBOARD": (6, 0), "POSCTL": (3, 0)}
+MODE_NAMES = {v: k for k, v in MODES.items() if k not in ("LOITER", "RETURN")}
+
+
+class Gcs:
+    def __init__(self, port: int | str, system: int = 255, component: int = 190, heartbeat: bool = True,
+                 keep: int = 200000):
+        url = port if isinstance(port, str) else f"udpin:127.0.0.1:{port}"
+        self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component,
+                                               dialect="common")
+        self.mav = self.conn.mav
+        self.lock = threading.Condition()
+        self.messages: deque = deque(maxlen=keep)     # the newest messages, in arrival order
+        self.count = 0                                # messages ever received
+        self.latest: dict = {}
+        self.statustexts: list[str] = []
+        self.time_boot_ms = 0
+        self._stop = threading.Event()
+        self._hb_silent = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self._hb = None
+        if heartbeat:
+            self._hb = threading.Thread(target=self._heartbeat, daemon=True)
+            self._hb.start()
+
+    # -- threads -------------------------------------------------------------------------
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                m = self.conn.recv_match(blocking=True, timeout=0.2)
+            except Exception:
+                continue
+            if m is None or m.get_type() == "BAD_DATA":
+                continue
+            if m.get_srcSystem() != 1:
+                continue
+            with self.lock:
+                t = m.get_type()
+                tb = getattr(m, "time_boot_ms", None)
+                if tb is not None and t != "SYSTEM_TIME":
+                    self.time_boot_ms = max(self.time_boot_ms, tb)
+                self.messages.append(m)
+                self.count += 1
+                self.latest[t] = m
+                if t == "STATUSTEXT":
+                    self.statustexts.append(m.text)
+                self.lock.notify_all()
+
+    def _heartbeat(self) -> None:
+        while not self._stop.is_set():
+            if self._hb_silent.is_set():
+                self._stop.wait(0.2)
+                continue
+            try:
+                self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                        mavlink.MAV_STATE_ACTIVE)
+            except OSError:
+                pass
+            self._stop.wait(1.0)
+
+    def stop_heartbeats(self) -> None:
+        """Go silent (to test the vehicle's GCS-loss failsafe)."""
+        self._hb_silent.set()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._reader.join(2.0)
+        if self._hb is not None:
+            self._hb.join(2.0)
+        self.conn.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- waiting -------------------------------------------------------------------------
+    @property
+    def sim_time(self) -> float:
+        return self.time_boot_ms / 1000.0
+
+    def _since(self, n: int) -> list:
+        """Messages received after the first n (n counts every message ever received)."""
+        first = self.count - len(self.messages)
+        return list(self.messages)[max(n - first, 0):]
+
+    def wait_for(self, pred, types=None, timeout: float = 30.0, sim_timeout: float | None = None):
+        """The first message (of `types`) from now on for which pred(m) holds; raises
+        TimeoutError after `timeout` wall seconds or `sim_timeout` simulated seconds."""
+        types = {types} if isinstance(types, str) else (set(types) if types else None)
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            n = self.count
+            sim_end = self.sim_time + sim_timeout if sim_timeout is not None else None
+            while True:
+                new = self._since(n)
+                n = self.count
+                for m in new:
+                    if (types is None or m.get_type() in types) and pred(m):
+                        return m
+                if sim_end is not None and self.sim_time > sim_end:
+                    raise TimeoutError(f"condition not met within {sim_timeout:g} s of simulated time")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"condition not met within {timeout:g} s of wall time")
+                self.lock.wait(min(left, 0.2))
+
+    def wait_heartbeat(self, timeout: float = 30.0):
+        return self.wait_for(lambda m: m.get_srcComponent() == 1, "HEARTBEAT", timeout)
+
+    def wait_sim(self, seconds: float, timeout: float = 120.0) -> None:
+        """Let `seconds` of simulated time pass."""
+        end = self.sim_time + seconds
+        self.wait_for(lambda m: self.sim_time >= end, None, timeout)
+
+    def collect(self, types, sim_seconds: float, timeout: float = 120.0) -> list:
+        """All messages of `types` over the next `sim_seconds` of simulated time."""
+        types = {types} if isinstance(types, str) else set(types)
+        with self.lock:
+            n = self.count
+            end = self.sim_time + sim_seconds
+        self.wait_for(lambda m: self.sim_time >= end, None, timeout)
+        with self.lock:
+            ms = self._since(n)
+        return [m for m in ms if m.get_type() in types]
+
+    def clear_texts(self) -> None:
+        with self.lock:
+            self.statustexts.clear()
+
+    # -- commands ------------------------------------------------------------------------
+    def command(self, cmd: int, *params: float, timeout: float = 5.0, retries: int = 3) -> int:
+        """COMMAND_LONG with up to seven params (missing ones NaN, as MAVSDK sends them);
+        returns the MAV_RESULT of its COMMAND_ACK."""
+        p = list(params) + [math.nan] * (7 - len(params))
+        for attempt in range(retries + 1):
+            with self.lock:
+                n = self.count
+            self.mav.command_long_send(1, 1, cmd, attempt, *p)
+            try:
+                ack = self._wait_after(n, lambda m: m.command == cmd, "COMMAND_ACK", timeout / (retries + 1))
+                return ack.result
+            except TimeoutError:
+                continue
+        raise TimeoutError(f"no COMMAND_ACK for command {cmd}")
+
+    def command_int(self, cmd: int, frame: int, params4, x: int, y: int, z: float, timeout: float = 5.0) -> int:
+        with self.lock:
+            n = self.count
+        p = list(params4) + [math.nan] * (4 - len(params4))
+        self.mav.command_int_send(1, 1, frame, cmd, 0, 0, p[0], p[1], p[2], p[3], x, y, z)
+        return self._wait_after(n, lambda m: m.command == cmd, "COMMAND_ACK", timeout).result
+
+    def _wait_after(self, n: int, pred, t: str, timeout: float):
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            while True:
+                for m in self._since(n):
+                    if m.get_type() == t and pred(m):
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"no {t}")
+                self.lock.wait(min(left, 0.1))
+
+    def request(self, msg_id: int, timeout: float = 5.0):
+        """REQUEST_MESSAGE: the message itself (raises if refused or not sent)."""
+        with self.lock:
+            n = self.count
+        result = self.command(512, msg_id, timeout=timeout)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"REQUEST_MESSAGE {msg_id} refused: result {result}")
+        name = mavlink.mavlink_map[msg_id].msgname
+        return self._wait_after(n, lambda m: True, name, timeout)
+
+    def set_mode(self, name: str) -> int:
+        main, sub = MODES[name.upper()]
+        return self.command(176, 1, main, sub)
+
+    def arm(self) -> int:
+        return self.command(400, 1)
+
+    def disarm(self, force: bool = False) -> int:
+        return self.command(400, 0, 21196 if force else 0)
+
+    def takeoff(self, alt_m: float | None = None) -> int:
+        return self.command(22, *([math.nan] * 6), alt_m if alt_m is not None else math.nan)
+
+    def land(self) -> int:
+        return self.command(21)
+
+    def rtl(self) -> int:
+        return self.command(20)
+
+    # -- state ---------------------------------------------------------------------------
+    def heartbeat(self):
+        return self.latest.get("HEARTBEAT")
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat()
+        return bool(hb and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        hb = self.heartbeat()
+        if hb is None:
+            return "?"
+        main, sub = (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
+        return MODE_NAMES.get((main, sub), f"{main}.{sub}")
+
+    def position_ned(self):
+        m = self.latest.get("LOCAL_POSITION_NED")
+        return None if m is None else (m.x, m.y, m.z)
+
+    def param_set(self, name: str, value: float, timeout: float = 5.0):
+        with self.lock:
+            n = self.count
+        self.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+        return self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout).param_value
+
+    def param_get(self, name: str, timeout: float = 5.0):
+        with self.lock:
+            n = self.count
+        self.mav.param_request_read_send(1, 1, name.encode(), -1)
+        return self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout).param_value

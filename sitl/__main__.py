@@ -1,0 +1,110 @@
+"""`python -m sitl`: the plant process (docs/sim-link.md).
+
+Wrong arguments and unusable airframe or disturbance files exit with code 2 and one line on
+stderr; see sitl.app for the other exit codes.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from quadcommon.airframe import load_airframe
+from quadcommon.cli import Parser, fail, port, positive_float
+from quadcommon.config import ConfigError
+from quadcommon.geodesy import DEFAULT_HOME, Home, parse_home
+from sitl import app, disturbances
+from sitl.sensors import SensorNoise
+
+PROG = "sitl"
+_DEFAULT_NOISE = SensorNoise()
+NOISE_OPTIONS = (   # option, SensorNoise field, metavar, help
+    ("--accel-noise", "accel_m_s2", "M_S2", "accelerometer noise std, m/s^2"),
+    ("--gyro-noise", "gyro_rad_s", "RAD_S", "gyroscope noise std, rad/s"),
+    ("--mag-noise", "mag_gauss", "GAUSS", "magnetometer noise std, gauss"),
+    ("--baro-noise", "baro_m", "M", "barometer noise std as altitude, m"),
+    ("--gps-noise", "gps_pos_m", "M", "GPS position noise std per axis, m"),
+    ("--gps-vel-noise", "gps_vel_m_s", "M_S", "GPS velocity noise std per axis, m/s"),
+)
+
+
+def speed(text: str) -> float | None:
+    """`max` (None: no pacing) or a positive finite number of simulated seconds per wall second."""
+    if text.strip().lower() == "max":
+        return None
+    try:
+        return positive_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a positive number or max, got {text!r}") from None
+
+
+def non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0.0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def home(text: str) -> Home:
+    try:
+        return parse_home(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def build_parser() -> Parser:
+    p = Parser(prog=PROG, description="The simulated quadrotor behind the sim link: lockstep "
+               "with one flight controller over UDP (docs/sim-link.md).")
+    p.add_argument("--airframe", default="iris", help="built-in airframe name or .yaml file (default iris)")
+    p.add_argument("--disturbance", default="none", metavar="NAME|FILE",
+                   help=f"{', '.join(disturbances.NAMES)}, or a .yaml file with a disturbance: entry "
+                        "(default none)")
+    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and gusts (default 0)")
+    p.add_argument("--port", type=port, default=4560, help="UDP port to bind on 127.0.0.1 (default 4560; "
+                   "0 picks a free one, printed on stderr)")
+    p.add_argument("--physics-hz", type=positive_float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--speed", type=speed, default=1.0, metavar="1|N|max",
+                   help="simulated seconds per wall second, or max: as fast as the flight controller "
+                        "answers, polling for its answers (default 1)")
+    p.add_argument("--home", type=home, default=Home(*DEFAULT_HOME), metavar="LAT,LON,ALT",
+                   help="geodetic home: degrees, degrees, metres AMSL (default %s)"
+                        % ",".join(str(v) for v in DEFAULT_HOME))
+    p.add_argument("--gps-warmup", type=non_negative_float, default=0.0, metavar="SECONDS",
+                   help="simulated seconds without a GPS fix after start (default 0)")
+    for option, field, metavar, what in NOISE_OPTIONS:
+        default = getattr(_DEFAULT_NOISE, field)
+        p.add_argument(option, dest=field, type=non_negative_float, default=default, metavar=metavar,
+                       help=f"{what} (default {default:g})")
+    p.add_argument("--no-noise", action="store_true", help="exact sensor readings (overrides the noise options)")
+    p.add_argument("--fc-timeout", type=positive_float, default=5.0, metavar="SECONDS",
+                   help="wall seconds without the awaited actuator message before giving up (default 5)")
+    p.add_argument("--stats", metavar="FILE", help="write run statistics as JSON to FILE at exit")
+    return p
+
+
+def options(args: argparse.Namespace) -> app.Options:
+    """Options from parsed arguments; raises ConfigError or ValueError with a one-line reason."""
+    noise = SensorNoise.off() if args.no_noise else SensorNoise(
+        **{field: getattr(args, field) for _, field, _, _ in NOISE_OPTIONS})
+    return app.Options(
+        airframe=load_airframe(args.airframe),
+        disturbance=disturbances.load(args.disturbance, args.seed),
+        seed=args.seed, port=args.port, physics_hz=args.physics_hz, speed=args.speed,
+        home=args.home, gps_warmup_s=args.gps_warmup, noise=noise,
+        fc_timeout_s=args.fc_timeout, stats_path=args.stats)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        opts = options(args)
+    except (ConfigError, ValueError) as exc:
+        fail(PROG, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    return app.run(opts)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
