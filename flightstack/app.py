@@ -33,6 +33,8 @@ from flightstack.params import build_registry
 
 PROG = "flightstack"
 HELLO_INTERVAL_S = 1.0
+FAST_GAP_S = 0.001         # sensor datagrams closer than this: the plant runs unpaced (--speed max)
+SPIN_S = 0.002             # ... then poll for the next one this long before sleeping in select()
 EXIT_SIM_LOST = 3
 
 
@@ -83,6 +85,7 @@ class FlightController:
         self.stop = False
         self.exit_code = 0
         self.stale_ticks = 0
+        self.fast = False
         self.rejected_sim = 0
 
     # -- parameters on disk (the process edge does the file I/O) --------------------------
@@ -135,26 +138,30 @@ class FlightController:
                 return
             except ConnectionRefusedError:
                 continue      # ICMP from a hello sent before the plant was up
-            if addr != self.plant_addr:
-                self.rejected_sim += 1
-                continue
-            for v in self.sim.decode(data):
-                if isinstance(v, SensorTick):
-                    self.on_tick(v.time_us, now)
-                elif isinstance(v, TruthSample):
-                    self.core.on_truth(v)
-                elif isinstance(v, GpsFix):
-                    self.core.on_gps(v)
-                elif isinstance(v, SimAck) and v.command == 511 and v.result != 0:
-                    log(f"error: the plant refused a control period of {self.period_us} us "
-                        "(it must be a whole number of physics steps)")
-                    self.exit_code = EXIT_SIM_LOST
-                    self.stop = True
+            self._datagram(data, addr, now)
+
+    def _datagram(self, data: bytes, addr, now: float) -> None:
+        if addr != self.plant_addr:
+            self.rejected_sim += 1
+            return
+        for v in self.sim.decode(data):
+            if isinstance(v, SensorTick):
+                self.on_tick(v.time_us, now)
+            elif isinstance(v, TruthSample):
+                self.core.on_truth(v)
+            elif isinstance(v, GpsFix):
+                self.core.on_gps(v)
+            elif isinstance(v, SimAck) and v.command == 511 and v.result != 0:
+                log(f"error: the plant refused a control period of {self.period_us} us "
+                    "(it must be a whole number of physics steps)")
+                self.exit_code = EXIT_SIM_LOST
+                self.stop = True
 
     def on_tick(self, time_us: int, now: float) -> None:
         if not self.connected:
             self.connected = True
             log(f"plant connected; control at {self.args.rate_hz:g} Hz")
+        self.fast = now - self.last_sim_wall < FAST_GAP_S
         self.last_sim_wall = now
         if time_us == self.last_tick_us:
             self.sim_sock.sendto(self.last_act, self.plant_addr)    # the plant re-sent: answer again
@@ -199,7 +206,8 @@ class FlightController:
                     f"(last at t={self.last_tick_us / 1e6:.3f} s)")
                 return EXIT_SIM_LOST
             self.gcs.heartbeat_floor(now)
-            timeout = 0.0 if self.gcs.params.streams else 0.1
+            spun = self.fast and self.spin(now)
+            timeout = 0.0 if spun or self.gcs.params.streams else 0.1
             try:
                 ready, _, _ = select.select(socks, [], [], timeout)
             except InterruptedError:
@@ -216,6 +224,26 @@ class FlightController:
             self.mission.poll(now)
             self.offboard_watch(now)
         return self.exit_code
+
+    def spin(self, now: float) -> bool:
+        """At --speed max, poll the sim socket (yielding the CPU between polls) instead of going
+        to sleep: the plant answers within microseconds, and waking a sleeping process costs
+        more than that on these machines. Returns True if a datagram was handled."""
+        sock = self.sim_sock
+        end = now + SPIN_S
+        while True:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except BlockingIOError:
+                if time.monotonic() > end:
+                    self.fast = False
+                    return False
+                os.sched_yield()
+                continue
+            except ConnectionRefusedError:
+                continue
+            self._datagram(data, addr, time.monotonic())
+            return True
 
     def offboard_watch(self, now: float) -> None:
         """Offboard freshness is measured here, in wall time; losing the stream means hold."""

@@ -20,8 +20,10 @@ from flightstack.params import ParamRegistry
 
 FORCE_MAGIC = 21196
 WALL_ARM_GRACE_S = 5.0          # a freshly armed vehicle is never auto-disarmed sooner (wall time)
-LANDED_ALT_M = 0.3
-LANDED_VZ_M_S = 0.25
+LANDED_ALT_M = 0.15           # touchdown: this close to the ground,
+LANDED_VZ_M_S = 0.25          # this slow vertically,
+PRESSING_M = -0.1             # with the reference below the ground by this much (landing pushes
+                              # it 1 m below; hovering low, even at 0.2 m, does not count)
 LANDED_FOR_S = 0.5
 AIRBORNE_ALT_M = 0.5
 
@@ -249,7 +251,7 @@ class Commander:
 
     def _detect_touchdown(self, t: float, state: VehicleState, alt: float, dt: float) -> None:
         ref = self.behaviour.reference(t) if self.behaviour is not None else None
-        pressing = ref is not None and ref.pos[2] - self.ground_z < LANDED_ALT_M
+        pressing = ref is not None and ref.pos[2] - self.ground_z < PRESSING_M
         if alt < LANDED_ALT_M and abs(state.vel[2]) < LANDED_VZ_M_S and pressing and \
                 (self.took_off or self.mode in (Mode.LAND, Mode.RTL)):
             self._landed_timer += dt

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
 import time
 from collections import deque
@@ -38,7 +39,9 @@ class Gcs:
         self.count = 0                                # messages ever received
         self.latest: dict = {}
         self.statustexts: list[str] = []
+        self._chunks: dict[int, dict[int, str]] = {}
         self.time_boot_ms = 0
+        self._tlog = None
         self._stop = threading.Event()
         self._hb_silent = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -59,6 +62,10 @@ class Gcs:
                 continue
             if m.get_srcSystem() != 1:
                 continue
+            if self._tlog is not None:
+                # tlog: 8-byte big-endian microseconds since the epoch, then the raw message,
+                # the format QGroundControl, MAVProxy and MAVExplorer read
+                self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(m.get_msgbuf()))
             with self.lock:
                 t = m.get_type()
                 tb = getattr(m, "time_boot_ms", None)
@@ -68,8 +75,19 @@ class Gcs:
                 self.count += 1
                 self.latest[t] = m
                 if t == "STATUSTEXT":
-                    self.statustexts.append(m.text)
+                    self._statustext(m)
                 self.lock.notify_all()
+
+    def _statustext(self, m) -> None:
+        """Long texts come in 50-character chunks sharing an id; the last one is shorter."""
+        if not m.id:
+            self.statustexts.append(m.text)
+            return
+        parts = self._chunks.setdefault(m.id, {})
+        parts[m.chunk_seq] = m.text
+        if len(m.text) < 50:
+            self.statustexts.append("".join(parts[k] for k in sorted(parts)))
+            del self._chunks[m.id]
 
     def _heartbeat(self) -> None:
         while not self._stop.is_set():
@@ -92,7 +110,14 @@ class Gcs:
         self._reader.join(2.0)
         if self._hb is not None:
             self._hb.join(2.0)
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
         self.conn.close()
+
+    def record(self, path) -> None:
+        """Write everything received from now on to a telemetry log (.tlog)."""
+        self._tlog = open(path, "wb")
 
     def __enter__(self):
         return self
@@ -130,6 +155,19 @@ class Gcs:
                 if left <= 0:
                     raise TimeoutError(f"condition not met within {timeout:g} s of wall time")
                 self.lock.wait(min(left, 0.2))
+
+    def wait_text(self, *parts: str, timeout: float = 10.0) -> str:
+        """A STATUSTEXT (already received or coming) that contains every one of `parts`."""
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            while True:
+                for text in self.statustexts:
+                    if all(p in text for p in parts):
+                        return text
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"no STATUSTEXT with {parts}; got {self.statustexts[-5:]}")
+                self.lock.wait(min(left, 0.1))
 
     def wait_heartbeat(self, timeout: float = 30.0):
         return self.wait_for(lambda m: m.get_srcComponent() == 1, "HEARTBEAT", timeout)

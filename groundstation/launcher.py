@@ -65,7 +65,7 @@ class SitlConfig:
     home: str | None = None
     extra_out: list = field(default_factory=list)
     autostart: str | None = None
-    cpu: str = "auto"
+    cpu: str = "none"
     plant_args: list = field(default_factory=list)
     fc_args: list = field(default_factory=list)
 
@@ -74,8 +74,9 @@ class SitlConfig:
             return None
         cpus = sorted(os.sched_getaffinity(0))
         if self.cpu == "auto":
-            # Lockstep is strictly sequential: the pair on one core wakes each other in a few us
-            # instead of ~50 us across cores. Spread pairs over cores by their sim port.
+            # Both processes on one core (chosen by sim port, so pairs spread out). At --speed
+            # max the two poll for each other on separate cores instead, which measured faster
+            # (15x against 11.7x real time here), so this is not the default.
             return cpus[self.sim_port % len(cpus)] if len(cpus) > 1 else None
         return int(self.cpu)
 
@@ -146,6 +147,7 @@ class Sitl:
         mav.robust_parsing = True
         deadline = time.monotonic() + timeout_s
         heartbeat = False
+        seen: set[int] = set()
         while time.monotonic() < deadline:
             why = self.died()
             if why:
@@ -154,17 +156,32 @@ class Sitl:
             if not r:
                 continue
             try:
-                data = self.mon.recv(65535)
+                data, addr = self.mon.recvfrom(65535)
             except OSError:
                 continue
             for m in mav.parse_buffer(data) or []:
                 t = m.get_type()
+                seen.add(m.get_msgId())
                 if t == "HEARTBEAT" and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
                     heartbeat = True
                 elif t == "ATTITUDE" and heartbeat:
+                    self._quiet(mav, addr, seen)
                     return None
             mav.buf, mav.buf_index = bytearray(), 0
         return f"the vehicle did not come up within {timeout_s:g} s"
+
+    def _quiet(self, mav, addr, ids) -> None:
+        """The launcher only watches for the vehicle's heartbeat: turn off every other stream on
+        its link, so the flight controller does not encode and send them for nobody."""
+        from pymavlink.dialects.v20 import common as mavlink
+        me = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+        for msg_id in sorted(ids - {mavlink.MAVLINK_MSG_ID_HEARTBEAT}):
+            cmd = mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                       msg_id, -1, 0, 0, 0, 0, 0)
+            try:
+                self.mon.sendto(cmd.pack(me), addr)
+            except OSError:
+                pass
 
     def drain(self) -> None:
         if self.mon is None:
@@ -228,7 +245,7 @@ def parse(argv):
     p.add_argument("--home", default=None, help="LAT,LON,ALT of the local origin")
     p.add_argument("--out", action="append", default=[], help="an extra GCS link for the flight controller")
     p.add_argument("--autostart", default=None, help="mission file the flight controller flies on its own")
-    p.add_argument("--cpu", default="auto", help="pin both processes to one CPU: auto (default), none, or N")
+    p.add_argument("--cpu", default="none", help="pin both processes to one CPU: none (default), auto, or N")
     p.add_argument("--ready-timeout", type=float, default=30.0, help="wall seconds to wait for the vehicle")
     args = p.parse_args(argv)
     if args.speed != "max":

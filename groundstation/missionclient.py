@@ -14,7 +14,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from quadcommon import mission as mi
 
 M = mavlink
-REQUEST_TIMEOUT_S = 1.5
+REQUEST_TIMEOUT_S = 1.5      # MAVLink's recommended default: COUNT, LIST, CLEAR
+ITEM_TIMEOUT_S = 0.25        # ... and for a single mission item
 RETRIES = 5
 
 
@@ -108,7 +109,8 @@ def _next(gcs, n: int, types, timeout: float):
             gcs.lock.wait(min(left, 0.05))
 
 
-def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, retries: int = RETRIES):
+def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, retries: int = RETRIES,
+             item_timeout_s: float = ITEM_TIMEOUT_S):
     """The vehicle's mission, item by item with MISSION_REQUEST_INT, then our MISSION_ACK."""
     with gcs.lock:
         n = gcs.count
@@ -129,7 +131,7 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
         for attempt in range(retries + 1):
             gcs.mav.mission_request_int_send(1, 1, seq, mission_type)
             try:
-                deadline = time.monotonic() + timeout_s
+                deadline = time.monotonic() + item_timeout_s
                 while True:
                     m = _next(gcs, n, ("MISSION_ITEM_INT",), max(deadline - time.monotonic(), 0.001))
                     n = m._index + 1

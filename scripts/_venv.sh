@@ -22,10 +22,15 @@ if [ ! -x "$VENV/bin/python" ]; then
     echo "setting up $VENV with $PY ..." >&2
     "$PY" -m venv "$VENV"
 fi
-STAMP="$VENV/.installed-$(sha1sum "$ROOT/pyproject.toml" | cut -c1-12)"
+# MAVProxy (for tests/test_clients.py) goes in without its declared dependencies, which pull
+# ~1.3 GB of map/GUI packages; its console needs only what the test extra lists. The pin is
+# part of the stamp, so changing it reinstalls too.
+MAVPROXY="MAVProxy==1.8.75"
+STAMP="$VENV/.installed-$( (cat "$ROOT/pyproject.toml"; echo "$MAVPROXY") | sha1sum | cut -c1-12)"
 if [ ! -f "$STAMP" ]; then
     echo "installing the package and its extras into $VENV ..." >&2
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$ROOT[test,plot]" >&2
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps "$MAVPROXY" >&2
     rm -f "$VENV"/.installed-*
     touch "$STAMP"
 fi

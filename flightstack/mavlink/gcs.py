@@ -186,12 +186,12 @@ class GcsServer:
 
     def on_param_set(self, m, link, addr, now):
         msg, err, changed = self.params.set(m.param_id, m.param_value)
+        if not err and self.on_param_changed is not None:
+            self.on_param_changed()                # saved before it is acknowledged
         if msg is not None:
             link.send(self.encode(msg), now)       # broadcast on the link, as the spec asks
         if err:
             self.say(Event(Severity.WARNING, err), now)
-        elif self.on_param_changed is not None:
-            self.on_param_changed()
 
     def param_storage(self, op: int) -> Reply:
         if self.on_param_storage is None:
@@ -293,6 +293,7 @@ class GcsServer:
         self.now = now
         t = self.core.time_us * 1e-6
         tel = self.telemetry
+        encoded: dict[str, bytes] = {}      # each stream encoded once per tick, for all links
         for link in self.links:
             if t < link.next_any:
                 continue
@@ -303,14 +304,16 @@ class GcsServer:
                     continue
                 nd = due.get(name)
                 if nd is None or t >= nd - 1e-9:
-                    # next slot on the stream's own grid; skip slots already missed
-                    nd = (t if nd is None else nd) + 1.0 / hz
-                    if nd <= t:
-                        nd = t + 1.0 / hz
+                    # the next slot on a grid common to all streams and links (multiples of the
+                    # period in simulated time), so equal-rate streams carry equal timestamps
+                    nd = (math.floor(t * hz + 1e-6) + 1.0) / hz
                     due[name] = nd
-                    msgs = tel.build(name)
-                    if msgs:
-                        link.send(b"".join(self.encode(x) for x in msgs), now)
+                    data = encoded.get(name)
+                    if data is None:
+                        msgs = tel.build(name)
+                        data = encoded[name] = b"".join(self.encode(x) for x in msgs) if msgs else b""
+                    if data:
+                        link.send(data, now)
                         if name == "HEARTBEAT":
                             link.last_heartbeat_sent = now
                 if nd < soonest:

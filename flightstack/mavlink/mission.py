@@ -5,7 +5,9 @@ sender; legacy MISSION_REQUEST if the sender refuses INT) -> MISSION_ITEM_INT or
 MISSION_ACK. Items are checked as they arrive; the first bad one ends the upload with the
 matching MISSION_ACK error and the old mission stays. A request unanswered for 250 ms is sent
 again, up to 5 times (MAVLink's recommended timeouts); after that the upload is cancelled.
-Duplicates and out-of-order items are answered by requesting the item still missing.
+Duplicates are ignored (the request for the missing item is already out, and is repeated on
+timeout); an item that was never requested (a sequence gap) ends the upload with
+MAV_MISSION_INVALID_SEQUENCE.
 Geofence and rally missions are refused (MAV_MISSION_UNSUPPORTED); partial writes too.
 """
 from __future__ import annotations
@@ -184,9 +186,15 @@ class MissionManager:
                 self._ack(link, addr, src[0], src[1], M.MAV_MISSION_ACCEPTED)   # our ACK was lost
             return
         expected = len(tr.items)
-        if m.seq != expected:
-            if now - tr.last_request > 0.02:
-                self._request(tr, now)          # duplicate or out of order: ask for the missing one
+        if m.seq < expected:
+            return       # a duplicate (a re-sent or delayed copy): the next request is out already
+        if m.seq > expected:
+            # Never requested: a correct sender only answers requests, even over a link that
+            # duplicates and reorders. The upload ends; the previous mission stays.
+            self.transfer = None
+            self._ack(link, addr, src[0], src[1], M.MAV_MISSION_INVALID_SEQUENCE)
+            self._say(f"Mission upload refused: item {m.seq} arrived while item {expected} was "
+                      "expected; the previous mission is kept")
             return
         item = item_from_int(m) if is_int else item_from_float(m)
         bad = mi.check_item(item)

@@ -6,6 +6,7 @@ Frames: everything inside is ENU/FLU; here it becomes NED/FRD via quadcommon.fra
 from __future__ import annotations
 
 import math
+import zlib
 
 from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd, quat_to_euler
 from flightstack.core import FlightCore
@@ -247,7 +248,9 @@ def statustext(severity: int, text: str) -> list:
     if len(text) <= 50:
         return [mavlink.MAVLink_statustext_message(severity, text, 0, 0)]
     chunks = [text[i:i + 50] for i in range(0, len(text), 50)]
-    sid = (hash(text) & 0x7FFF) or 1
+    if len(chunks[-1]) == 50:
+        chunks.append(b"")          # receivers know a text ended by a chunk shorter than 50
+    sid = (zlib.crc32(text) & 0x7FFF) or 1
     return [mavlink.MAVLink_statustext_message(severity, c, sid, i) for i, c in enumerate(chunks)]
 
 

@@ -99,6 +99,7 @@ class MissionBehaviour(Behaviour):
         self.times: list[float] = []
         self.t0 = None
         self.on_ground = state.pos[2] - ground_z < 0.3
+        self._last_ref: Vec3 | None = None
         if trajectory in (1, 2):
             self.timed = self._timed_run(start_seq)
         self._advance(t, state, start_seq)
@@ -176,13 +177,9 @@ class MissionBehaviour(Behaviour):
         self.traj = Leg(a, b, t, v, self.p.get("MPC_ACC_HOR"))
 
     def _ref_pos(self, t: float, state: VehicleState) -> Vec3:
-        if self.inner is not None:
-            return self.inner.reference(t).pos
-        if self.traj is not None and not isinstance(self.traj, Hold):
-            return self.traj.sample(t).pos
-        if isinstance(self.traj, Hold) and self.phase != "next":
-            return self.traj.p
-        return state.pos
+        """Where the next leg starts: the reference last handed out, so the reference stays
+        continuous from one item to the next (the vehicle's position before any was)."""
+        return self._last_ref if self._last_ref is not None else state.pos
 
     def _start_timed(self, t: float) -> None:
         first, last, run = self.timed
@@ -204,6 +201,11 @@ class MissionBehaviour(Behaviour):
 
     # -- the per-tick reference and the periodic update ----------------------------------
     def reference(self, t: float) -> Reference:
+        ref = self._reference(t)
+        self._last_ref = ref.pos
+        return ref
+
+    def _reference(self, t: float) -> Reference:
         if self.inner is not None:
             return self.inner.reference(t)
         if self.phase == "timed" and t >= self.t0:

@@ -1,0 +1,461 @@
+"""Real clients against the real SITL pair: MAVProxy 1.8.75 driven through its stdin, and
+MAVSDK-Python 4 (the MAVSDK C++ core through ctypes) driven with asyncio. These are the
+ground stations ARCHITECTURE.md names as the contract's outside world, so each test flies a
+mission the way their users do and asserts on what the client itself reports, plus a
+pymavlink listener on the other port to check the vehicle's side.
+
+The clients come from the `test` extra and scripts/_venv.sh (MAVProxy is installed there with
+--no-deps). A missing client is an error here, never a skip.
+
+Every test starts its own pair on free ports, so they can run side by side, and leaves no
+process behind: the pair is stopped and MAVProxy's process group killed in `finally`.
+All of them run at --speed max: neither client paces anything by wall time that these flights
+depend on (MAVProxy's and MAVSDK's 1 Hz heartbeats are covered by the vehicle's wall-clock
+link-loss timeouts and arming grace, ARCHITECTURE.md "Two clocks").
+"""
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import aclosing, contextmanager
+from pathlib import Path
+
+import pytest
+
+from groundstation import missionclient
+from groundstation.client import Gcs
+from groundstation.launcher import Sitl, SitlConfig, free_udp_port
+from quadcommon.missionfile import load_mission
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+SQUARE_WPL = ROOT / "missions" / "square.waypoints"
+SQUARE_PLAN = ROOT / "missions" / "square.plan"
+HOME = (47.397742, 8.545594)          # ARCHITECTURE.md's default geodetic home
+ARMED_FLAG = 128                      # MAV_MODE_FLAG_SAFETY_ARMED
+PX4_HOLD, PX4_MISSION = (4, 3), (4, 4)
+
+
+# -- helpers ---------------------------------------------------------------------------------
+def horizontal_m(lat1, lon1, lat2, lon2) -> float:
+    """Distance on the ground between two nearby points (equirectangular, metres)."""
+    r = 6371000.0
+    dn = math.radians(lat2 - lat1) * r
+    de = math.radians(lon2 - lon1) * r * math.cos(math.radians((lat1 + lat2) / 2))
+    return math.hypot(dn, de)
+
+
+def closest_pass(track, lat, lon):
+    """(horizontal distance, relative altitude) of the track point nearest (lat, lon);
+    track holds (lat, lon, relative_alt_m)."""
+    assert track, "no position received"
+    return min((horizontal_m(la, lo, lat, lon), alt) for la, lo, alt in track)
+
+
+@contextmanager
+def sitl_pair(tmp_path: Path, gcs_port: int, api_port: int, speed: str = "max"):
+    """The real plant and flight controller, sending to gcs_port and api_port."""
+    log_path = tmp_path / "sitl.log"
+    log = open(log_path, "w")
+    cfg = SitlConfig(speed=speed, gcs_port=gcs_port, api_port=api_port, sim_port=free_udp_port())
+    sitl = Sitl(cfg, log=log)
+    try:
+        sitl.start()
+        why = sitl.wait_ready(30.0)
+        if why:
+            log.flush()
+            raise RuntimeError(f"SITL did not start: {why}\n{log_path.read_text()[-4000:]}")
+        yield sitl
+    finally:
+        sitl.stop()
+        log.close()
+
+
+def vehicle_mode(hb) -> tuple[int, int]:
+    return (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
+
+
+def gcs_track(gcs: Gcs):
+    """(lat, lon, relative alt m) of every GLOBAL_POSITION_INT a Gcs kept."""
+    with gcs.lock:
+        msgs = list(gcs.messages)
+    return [(m.lat * 1e-7, m.lon * 1e-7, m.relative_alt * 1e-3) for m in msgs
+            if m.get_type() == "GLOBAL_POSITION_INT"]
+
+
+# -- MAVProxy ---------------------------------------------------------------------------------
+class MavProxy:
+    """mavproxy.py as a child driven through stdin; a thread collects its console lines.
+
+    Neither --daemon nor --non-interactive (both stop it reading stdin), and the stdin pipe
+    stays open (EOF makes it exit)."""
+
+    def __init__(self, args: list[str], cwd: Path):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.p = subprocess.Popen([sys.executable, "-m", "MAVProxy.mavproxy", *args], cwd=cwd, env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, bufsize=1, start_new_session=True)
+        self.lines: list[str] = []
+        self.cond = threading.Condition()
+        self.t0 = time.monotonic()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self) -> None:
+        for line in self.p.stdout:
+            with self.cond:
+                self.lines.append(f"{time.monotonic() - self.t0:7.2f} {line.rstrip()}")
+                self.cond.notify_all()
+        with self.cond:
+            self.cond.notify_all()
+
+    def mark(self) -> int:
+        with self.cond:
+            return len(self.lines)
+
+    def send(self, command: str) -> int:
+        """Type a command; returns the console position before it (for expect's `since`)."""
+        n = self.mark()
+        with self.cond:
+            self.lines.append(f"{time.monotonic() - self.t0:7.2f} >>> {command}")
+        self.p.stdin.write(command + "\n")
+        self.p.stdin.flush()
+        return n
+
+    def expect(self, pattern: str, timeout: float, since: int = 0) -> re.Match:
+        """The first console line from `since` on that matches; fails with the console."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        i = since
+        with self.cond:
+            while True:
+                while i < len(self.lines):
+                    m = rx.search(self.lines[i])
+                    if m:
+                        return m
+                    i += 1
+                left = deadline - time.monotonic()
+                if left <= 0 or self.p.poll() is not None:
+                    why = "MAVProxy exited" if self.p.poll() is not None else f"not within {timeout:g} s"
+                    pytest.fail(f"MAVProxy console: no line matching {pattern!r} ({why})\n{self.console()}")
+                self.cond.wait(min(left, 0.1))
+
+    def console(self, last: int = 80) -> str:
+        with self.cond:
+            return "\n".join(self.lines[-last:])
+
+    def close(self) -> None:
+        if self.p.poll() is None:
+            try:
+                os.killpg(self.p.pid, signal.SIGTERM)
+                self.p.wait(3.0)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                pass
+        try:
+            os.killpg(self.p.pid, signal.SIGKILL)     # whatever is left of its group
+        except ProcessLookupError:
+            pass
+        self.p.wait(5.0)
+        for f in (self.p.stdin, self.p.stdout):
+            try:
+                f.close()
+            except OSError:
+                pass
+        self.reader.join(2.0)
+
+
+def test_mavproxy_uploads_arms_switches_modes_and_flies_the_square(tmp_path):
+    plan = load_mission(SQUARE_WPL)
+    n_items = len(plan.items)
+    corners = [(it.x, it.y, it.z) for it in plan.items if it.command == 16]
+    api = Gcs("udpin:127.0.0.1:0")                    # the vehicle-side view, on the API port
+    api_port = api.conn.port.getsockname()[1]
+    gcs_port = free_udp_port()                         # MAVProxy listens here
+    mp = None
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            api.wait_heartbeat(10.0)
+            # No `set param_ftp 0`: the vehicle NAKs MAVLink FTP, so the parameter download
+            # must fall back to PARAM_REQUEST_LIST at once instead of after ~11 s of FTP retries.
+            mp = MavProxy(["--master", f"udpin:127.0.0.1:{gcs_port}", "--state-basedir", str(tmp_path)],
+                          cwd=tmp_path)
+            mp.expect(r"Detected vehicle 1:1", 20.0)
+            mp.expect(r"online system 1", 10.0)
+            m = mp.expect(r"Received (\d+) parameters", 8.0)
+            api.param_get("MIS_TAKEOFF_ALT")
+            assert int(m.group(1)) == api.latest["PARAM_VALUE"].param_count, mp.console()
+
+            # upload: MAVProxy answers only requests addressed to it (255/230)
+            at = mp.send(f"wp load {SQUARE_WPL}")
+            mp.expect(rf"Loaded {n_items} waypoints from", 5.0, at)
+            mp.expect(rf"Sent all {n_items} waypoints", 10.0, at)
+            mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 10.0, at)
+            got = missionclient.download(api)
+            assert len(got) == n_items
+            for mine, theirs in zip(plan.items, got):
+                assert theirs.command == mine.command
+                if mine.command in (16, 22):
+                    assert horizontal_m(mine.x, mine.y, theirs.x, theirs.y) < 0.05
+                    assert theirs.z == pytest.approx(mine.z, abs=0.01)
+
+            at = mp.send("arm throttle")
+            mp.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", 10.0, at)
+            mp.expect(r"(?<![A-Z])ARMED\b", 10.0, at)
+            api.wait_for(lambda hb: hb.get_srcComponent() == 1 and hb.base_mode & ARMED_FLAG, "HEARTBEAT", 5.0)
+
+            # `mode NAME` is broken for PX4 in MAVProxy 1.8.75; its users send the command
+            at = mp.send("long DO_SET_MODE 1 4 3")
+            mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 10.0, at)
+
+            at = mp.send("long MISSION_START")
+            mp.expect(r"Got COMMAND_ACK: MISSION_START: ACCEPTED", 10.0, at)
+            mp.expect(r"\bMode MISSION\b", 10.0, at)
+            api.wait_for(lambda hb: hb.get_srcComponent() == 1 and vehicle_mode(hb) == PX4_MISSION,
+                         "HEARTBEAT", 5.0)
+
+            # pause on the way to the second corner: a real mode change, seen by both sides
+            mp.expect(r"\bwaypoint 2\b", 30.0, at)
+            at = mp.send("long DO_SET_MODE 1 4 3")
+            mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 10.0, at)
+            mp.expect(r"\bMode LOITER\b", 10.0, at)
+            api.wait_for(lambda hb: hb.get_srcComponent() == 1 and vehicle_mode(hb) == PX4_HOLD,
+                         "HEARTBEAT", 5.0)
+            api.wait_sim(4.0)                          # braking to the stopping point
+            held = api.collect(["LOCAL_POSITION_NED", "MISSION_CURRENT", "MISSION_ITEM_REACHED"], 4.0)
+            pos = [(m.x, m.y, m.z) for m in held if m.get_type() == "LOCAL_POSITION_NED"]
+            cur = [m for m in held if m.get_type() == "MISSION_CURRENT"]
+            assert pos and cur
+            drift = max(math.dist(p, pos[0]) for p in pos)
+            assert drift < 0.3, f"the vehicle moved {drift:.2f} m in Hold"
+            assert {m.seq for m in cur} == {2}, "the mission advanced in Hold"
+            assert {m.mission_state for m in cur} == {4}, "MISSION_CURRENT.mission_state is not PAUSED in Hold"
+            assert not [m for m in held if m.get_type() == "MISSION_ITEM_REACHED"]
+
+            at = mp.send("long DO_SET_MODE 1 4 4")     # resume
+            mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 10.0, at)
+            mp.expect(r"\bMode MISSION\b", 10.0, at)
+            api.wait_for(lambda m: m.seq == n_items - 2, "MISSION_ITEM_REACHED", 30.0, sim_timeout=120.0)
+            mp.expect(rf"\bwaypoint {n_items - 1}\b", 10.0, at)  # on to the final RTL item
+
+            track = gcs_track(api)
+            for lat, lon, alt in corners:
+                d, a = closest_pass(track, lat, lon)
+                assert d < 1.0, f"corner {lat:.7f},{lon:.7f} missed by {d:.2f} m"
+                assert a == pytest.approx(alt, abs=0.5)
+            bad = re.findall(r".*(?:ERROR|DENIED|UNSUPPORTED|FAILED|TEMPORARILY_REJECTED|timed out).*",
+                             mp.console(last=10**6))
+            assert not bad, "MAVProxy reported problems:\n" + "\n".join(bad)
+    finally:
+        if mp is not None:
+            mp.close()
+        api.close()
+
+
+# -- MAVSDK -----------------------------------------------------------------------------------
+async def first(gen, pred, timeout: float, what: str):
+    """The first value of a MAVSDK subscription that satisfies pred."""
+    last = None
+    async with aclosing(gen) as values:
+        try:
+            async with asyncio.timeout(timeout):
+                async for v in values:
+                    last = v
+                    if pred(v):
+                        return v
+        except TimeoutError:
+            pass
+    raise AssertionError(f"MAVSDK: {what} not seen within {timeout:g} s (last value: {last!r})")
+
+
+async def record(gen, into: list, convert) -> None:
+    async with aclosing(gen) as values:
+        async for v in values:
+            into.append(convert(v))
+
+
+class Sdk:
+    """One MAVSDK instance listening where the vehicle sends its API link."""
+
+    def __init__(self):
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        self.ms = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        self.tasks: list[asyncio.Task] = []
+
+    async def connect(self, api_port: int):
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mission import MissionAsync
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+        await self.ms.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        system = await self.ms.first_autopilot(timeout_s=15.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        self.system = system
+        self.telemetry = TelemetryAsync(system)
+        self.action = ActionAsync(system)
+        self.mission = MissionAsync(system)
+        self.mission_raw = MissionRawAsync(system)
+        self.track: list = []
+        self.background(record(self.telemetry.subscribe_position(), self.track,
+                               lambda p: (p.latitude_deg, p.longitude_deg, p.relative_altitude_m)))
+
+    def background(self, coro) -> None:
+        self.tasks.append(asyncio.create_task(coro))
+
+    async def ready_to_fly(self):
+        from mavsdk.plugins.telemetry import FlightMode
+        h = await first(self.telemetry.subscribe_health(),
+                        lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
+                        15.0, "health: global position, home and armable")
+        home = await self.telemetry.home()
+        assert horizontal_m(home.latitude_deg, home.longitude_deg, *HOME) < 0.1
+        # a short return (RTL_RETURN_ALT defaults to 60 m): MAVSDK's PARAM_SET only succeeds
+        # when the vehicle echoes the same type and value
+        await self.action.set_return_to_launch_altitude(10.0)
+        assert await self.action.get_return_to_launch_altitude() == pytest.approx(10.0)
+        return h, home, FlightMode
+
+    async def arm_and_wait(self):
+        await self.action.arm()
+        await first(self.telemetry.subscribe_armed(), bool, 10.0, "armed")
+
+    async def return_and_land(self, home, FlightMode):
+        await first(self.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH,
+                    10.0, "flight mode RETURN_TO_LAUNCH")
+        await first(self.telemetry.subscribe_in_air(), lambda a: not a, 40.0, "in_air False")
+        await first(self.telemetry.subscribe_armed(), lambda a: not a, 20.0, "disarmed after landing")
+        pos = await self.telemetry.position()
+        assert horizontal_m(pos.latitude_deg, pos.longitude_deg, home.latitude_deg, home.longitude_deg) < 1.0
+        assert abs(pos.relative_altitude_m) < 0.3
+
+    async def close(self) -> None:
+        for t in self.tasks:
+            t.cancel()
+        await asyncio.gather(*self.tasks, return_exceptions=True)
+        self.ms.destroy()
+
+
+def run_mavsdk(flow, api_port: int, timeout: float = 60.0) -> list[str]:
+    """Run flow(sdk) against the vehicle; returns MAVSDK's own warnings and errors (its log,
+    which it also prints to stderr as usual)."""
+    from mavsdk.logging import LogLevel, log_subscribe, log_unsubscribe
+    problems: list[str] = []
+
+    def on_log(level, message, file, line):
+        if level >= LogLevel.WARN:
+            problems.append(f"{level.name}: {message} ({file}:{line})")
+        return False
+
+    async def main():
+        sdk = Sdk()
+        try:
+            await sdk.connect(api_port)
+            await asyncio.wait_for(flow(sdk), timeout)
+        finally:
+            await sdk.close()
+
+    log_subscribe(on_log)
+    try:
+        asyncio.run(main())
+    finally:
+        log_unsubscribe()
+    return problems
+
+
+def test_mavsdk_mission_plugin_flies_uploaded_waypoints(tmp_path):
+    from mavsdk.plugins.mission import MissionItem, MissionPlan
+    api_port = free_udp_port()                         # MAVSDK listens here
+    gcs = Gcs("udpin:127.0.0.1:0")                     # the vehicle-side view, on the GCS port
+    gcs_port = gcs.conn.port.getsockname()[1]
+    north, east = 10.0 / 111195.0, 10.0 / (111195.0 * math.cos(math.radians(HOME[0])))
+    points = [(HOME[0] + north, HOME[1]), (HOME[0] + north, HOME[1] + east), (HOME[0], HOME[1] + east)]
+    seen_progress = []
+
+    async def flow(sdk: Sdk):
+        _, home, FlightMode = await sdk.ready_to_fly()
+        items = [MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=5.0, speed_m_s=4.0,
+                             is_fly_through=False, acceptance_radius_m=1.0) for lat, lon in points]
+        await sdk.mission.set_return_to_launch_after_mission(False)
+        await sdk.mission.upload_mission(MissionPlan(items))
+        back = await sdk.mission.download_mission()
+        assert [(round(i.latitude_deg, 6), round(i.longitude_deg, 6)) for i in back.mission_items] == \
+            [(round(a, 6), round(b, 6)) for a, b in points]
+        on_vehicle = [it for it in missionclient.download(gcs) if it.command == 16]
+        assert [(round(i.x, 6), round(i.y, 6), i.z) for i in on_vehicle] == \
+            [(round(a, 6), round(b, 6), 5.0) for a, b in points]
+
+        await sdk.arm_and_wait()
+        await sdk.mission.start_mission()
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.MISSION, 10.0,
+                    "flight mode MISSION")
+        progress = await first(sdk.mission.subscribe_mission_progress(),
+                               lambda p: seen_progress.append((p.current, p.total)) or p.current == p.total,
+                               40.0, "mission progress current == total")
+        assert progress.total == len(points)
+        assert [c for c, _ in seen_progress] == sorted(c for c, _ in seen_progress)
+        assert await sdk.mission.is_mission_finished()
+        assert await sdk.telemetry.armed()
+        for lat, lon in points:
+            d, alt = closest_pass(sdk.track, lat, lon)
+            assert d < 1.0, f"waypoint {lat:.7f},{lon:.7f} missed by {d:.2f} m"
+            assert alt == pytest.approx(5.0, abs=0.5)
+
+        await sdk.action.return_to_launch()
+        await sdk.return_and_land(home, FlightMode)
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port)
+    finally:
+        gcs.close()
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+def test_mavsdk_mission_raw_flies_the_qgc_plan(tmp_path):
+    plan = load_mission(SQUARE_PLAN)
+    corners = [(it.x, it.y, it.z) for it in plan.items if it.command == 16]
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+
+    async def flow(sdk: Sdk):
+        _, home, FlightMode = await sdk.ready_to_fly()
+        imported = await sdk.mission_raw.import_qgroundcontrol_mission(str(SQUARE_PLAN))
+        items = imported.mission_items
+        assert [i.command for i in items] == [it.command for it in plan.items]
+        await sdk.mission_raw.upload_mission(items)
+        assert len(missionclient.download(gcs)) == len(plan.items)
+
+        await sdk.arm_and_wait()
+        await sdk.mission_raw.start_mission()
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.MISSION, 10.0,
+                    "flight mode MISSION")
+        # the plan ends with RTL: MAVSDK sees the mission through to its last item
+        progress = await first(sdk.mission_raw.subscribe_mission_progress(),
+                               lambda p: p.current == p.total, 60.0, "mission progress current == total")
+        assert progress.total == len(plan.items)
+        await first(sdk.telemetry.subscribe_in_air(), lambda a: not a, 40.0, "in_air False")
+        await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 20.0, "disarmed after landing")
+        assert await sdk.mission_raw.is_mission_finished()
+        for lat, lon, alt in corners:
+            d, a = closest_pass(sdk.track, lat, lon)
+            assert d < 1.0, f"corner {lat:.7f},{lon:.7f} missed by {d:.2f} m"
+            assert a == pytest.approx(alt, abs=0.5)
+        pos = await sdk.telemetry.position()
+        assert horizontal_m(pos.latitude_deg, pos.longitude_deg, home.latitude_deg, home.longitude_deg) < 1.0
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port)
+    finally:
+        gcs.close()
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)

@@ -1,0 +1,182 @@
+"""Parameters and offboard control against the real flight controller over UDP."""
+import math
+import threading
+import time
+
+import pytest
+
+from groundstation.client import Gcs
+from pymavlink.dialects.v20 import common as mavlink
+from tests.test_sitl import takeoff_and_wait
+
+pytestmark = pytest.mark.slow
+M = mavlink
+
+
+def fetch_all(g: Gcs, timeout=20.0) -> dict:
+    n = g.count
+    g.mav.param_request_list_send(1, 1)
+    got, count = {}, None
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (count is None or len(got) < count):
+        with g.lock:
+            new = g._since(n)
+            n = g.count
+            if not new:
+                g.lock.wait(0.05)
+        for m in new:
+            if m.get_type() == "PARAM_VALUE":
+                count = m.param_count
+                got[m.param_index] = m
+    return got
+
+
+def test_list_is_complete_and_consistent(pair):
+    g = pair.gcs
+    got = fetch_all(g)
+    count = next(iter(got.values())).param_count
+    assert sorted(got) == list(range(count))
+    names = [got[i].param_id for i in range(count)]
+    assert len(set(names)) == count and all(len(n) <= 16 for n in names)
+    assert all(m.param_type == M.MAV_PARAM_TYPE_REAL32 for m in got.values())
+    for need in ("MIS_TRAJ", "MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "MPC_XY_CRUISE", "NAV_DLL_ACT", "COM_OF_LOSS_T",
+                 "ADRC_X_KP", "ADRC_X_W0", "ADRC_ROLL_RMAX", "SMC_Z_LAM", "ADAPT_GAMMA", "PID_YAW_D", "MC_CASCADE"):
+        assert need in names, need
+    kp = got[names.index("ADRC_X_KP")].param_value
+    assert math.isclose(kp, 1.5 ** 2, rel_tol=1e-6)          # iris preset: wc 1.5
+
+
+def test_set_read_back_and_refusals(pair):
+    g = pair.gcs
+    assert g.param_set("MPC_XY_CRUISE", 3.5) == 3.5
+    assert g.param_get("MPC_XY_CRUISE") == 3.5
+    # by index
+    got = fetch_all(g)
+    idx = next(i for i, m in got.items() if m.param_id == "MPC_XY_CRUISE")
+    n = g.count
+    g.mav.param_request_read_send(1, 1, b"", idx)
+    assert g._wait_after(n, lambda m: m.param_index == idx, "PARAM_VALUE", 5).param_value == 3.5
+    # out of range, NaN, not a whole number: answered with the old value, and told why
+    assert g.param_set("MPC_XY_CRUISE", 500.0) == 3.5
+    assert g.param_set("MPC_XY_CRUISE", float("nan")) == 3.5
+    assert g.param_set("MIS_TRAJ", 1.5) == 0.0
+    g.wait_text("MIS_TRAJ", "whole number")
+    g.wait_text("PARAM_SET refused", "MPC_XY_CRUISE")
+    # an unknown name: no PARAM_VALUE (there is none to give), a STATUSTEXT instead
+    n = g.count
+    g.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
+    g.wait_text("NO_SUCH_PARAM")
+
+
+def test_values_persist_across_restart(pair_factory, tmp_path):
+    path = tmp_path / "params.yaml"
+    p = pair_factory(fc_args=["--params", str(path)])
+    assert p.gcs.param_set("MIS_TAKEOFF_ALT", 4.25) == 4.25
+    assert "MIS_TAKEOFF_ALT: 4.25" in path.read_text()
+    assert p.gcs.command(245, 1) == M.MAV_RESULT_ACCEPTED          # PREFLIGHT_STORAGE: write
+    p.close()
+    q = pair_factory(fc_args=["--params", str(path)])
+    assert q.gcs.param_get("MIS_TAKEOFF_ALT") == 4.25
+    assert q.gcs.command(245, 2) == M.MAV_RESULT_ACCEPTED          # defaults
+    assert q.gcs.param_get("MIS_TAKEOFF_ALT") == 2.5
+    assert "MIS_TAKEOFF_ALT" not in path.read_text()
+
+
+def test_a_bad_parameter_file_is_refused_with_its_line(tmp_path):
+    from tests.sitl_harness import run_cli
+    path = tmp_path / "params.yaml"
+    path.write_text("MPC_XY_CRUISE: 3\nMIS_TRAJ: 7\n")
+    r = run_cli("-m", "flightstack", "--params", str(path), timeout=30)
+    assert r.returncode == 2
+    assert f"{path}:2: MIS_TRAJ: must be in [0, 2]" in r.stderr.strip()
+
+
+class Offboard:
+    """Streams a position setpoint (NED) at 20 Hz of wall time, as MAVSDK does."""
+
+    def __init__(self, g: Gcs, target):
+        self.g, self.target = g, list(target)
+        self.stop = threading.Event()
+        self.th = threading.Thread(target=self._run, daemon=True)
+        self.th.start()
+
+    def _run(self):
+        while not self.stop.is_set():
+            self.g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000,
+                                                          *self.target, 0, 0, 0, 0, 0, 0, 0, 0)
+            time.sleep(0.05)
+
+    def close(self):
+        self.stop.set()
+        self.th.join()
+
+
+def _jump_time(g: Gcs, sp: Offboard, east_m: float) -> float:
+    """Simulated seconds until the vehicle covers 90 % of a jump of the setpoint east_m east."""
+    start = g.position_ned()[1]
+    t0 = g.sim_time
+    sp.target[1] = start + east_m
+    g.wait_for(lambda m: abs(m.y - sp.target[1]) < 0.1 * abs(east_m), "LOCAL_POSITION_NED", timeout=60)
+    return g.sim_time - t0
+
+
+def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
+    g = pair.gcs
+    takeoff_and_wait(g)
+    sp = Offboard(g, g.position_ned())
+    try:
+        time.sleep(0.3)
+        assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
+        fast = _jump_time(g, sp, 6.0)
+        g.wait_sim(4.0)
+        n = g.count
+        # Table 2's r: the east channel's pre-filter acceleration bound, 2 -> 0.3 m/s^2
+        assert math.isclose(g.param_set("ADRC_X_TDR", 0.3), 0.3, rel_tol=1e-6)
+        alts = [m.z for m in g._since(n) + g.collect("LOCAL_POSITION_NED", 2.0) if m.get_type() == "LOCAL_POSITION_NED"]
+        assert max(abs(-z - 2.5) for z in alts) < 0.05          # no bump
+        slow = _jump_time(g, sp, -6.0)
+    finally:
+        sp.close()
+    assert slow > 1.8 * fast, (fast, slow)
+
+
+def test_offboard_needs_fresh_setpoints_tracks_them_and_holds_on_loss(pair):
+    g = pair.gcs
+    takeoff_and_wait(g)
+    assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    target = [3.0, -2.0, -4.0]                           # NED
+    stop = threading.Event()
+
+    def stream():
+        while not stop.is_set():
+            g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000,
+                                                     *target, 0, 0, 0, 0, 0, 0, 0, 0)
+            time.sleep(0.05)                            # 20 Hz of wall time, like MAVSDK
+
+    th = threading.Thread(target=stream, daemon=True)
+    th.start()
+    try:
+        time.sleep(0.3)
+        assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
+        g.wait_for(lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, "LOCAL_POSITION_NED", timeout=30)
+        ptn = g.wait_for(lambda m: True, "POSITION_TARGET_LOCAL_NED", timeout=5)
+        assert math.dist((ptn.x, ptn.y, ptn.z), target) < 1e-3
+        target[1] = 2.0                                  # the stream moves: the vehicle follows
+        g.wait_for(lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, "LOCAL_POSITION_NED", timeout=30)
+    finally:
+        stop.set()
+        th.join()
+    g.wait_text("offboard setpoints lost")
+    g.wait_for(lambda m: m.custom_mode == (4 << 16) | (3 << 24), "HEARTBEAT", timeout=5)
+    held = g.position_ned()
+    alts = [m for m in g.collect("LOCAL_POSITION_NED", 3.0)]
+    assert all(math.dist((m.x, m.y, m.z), held) < 0.1 for m in alts)
+
+
+def test_offboard_rejects_bad_setpoints(pair):
+    g = pair.gcs
+    takeoff_and_wait(g)
+    g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_BODY_NED, 0b110111111000, 1, 1, 1,
+                                             0, 0, 0, 0, 0, 0, 0, 0)
+    g.wait_text("Offboard setpoint rejected")
+    assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
