@@ -115,6 +115,15 @@ class Gcs:
             self._tlog = None
         self.conn.close()
 
+    def sign(self, key: bytes) -> None:
+        """MAVLink 2 signing of everything we send, with this 32-byte key."""
+        s = self.mav.signing
+        s.secret_key = key
+        s.sign_outgoing = True
+        s.link_id = 1
+        s.timestamp = int((time.time() - 1420070400) * 1e5)    # 10 us units since 2015
+        s.allow_unsigned_callback = lambda mav, msg_id: True   # the vehicle's telemetry is signed anyway
+
     def record(self, path) -> None:
         """Write everything received from now on to a telemetry log (.tlog)."""
         self._tlog = open(path, "wb")

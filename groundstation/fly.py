@@ -302,7 +302,7 @@ def plots(out: Path, plan, rows: list, m: dict) -> list[Path]:
 
 # -- the command line ------------------------------------------------------------------------
 def parse(argv):
-    from quadcommon.cli import Parser, positive_float
+    from quadcommon.cli import Parser, positive_float, speed
     from flightstack.control.cascade import CASCADES
     p = Parser(prog=PROG, description="Fly a mission file (.yaml, .plan, .waypoints) through the "
                "vehicle's MAVLink interface and record what happened.")
@@ -311,7 +311,7 @@ def parse(argv):
     g.add_argument("--connect", default=None, metavar="URL",
                    help="the vehicle's link, e.g. udpin:127.0.0.1:14540 (the default)")
     g.add_argument("--launch", action="store_true", help="start the SITL pair first (and stop it after)")
-    p.add_argument("--speed", default="1", help="with --launch: 1 (default), N, or max")
+    p.add_argument("--speed", default="1", type=speed, help="with --launch: 1 (default), N, or max")
     p.add_argument("--airframe", default="iris", help="with --launch (default iris)")
     p.add_argument("--controller", default="smc-aladrc", choices=CASCADES, help="with --launch")
     p.add_argument("--seed", type=int, default=0, help="with --launch")
@@ -323,12 +323,6 @@ def parse(argv):
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="only the summary")
     args = p.parse_args(argv)
-    if args.speed != "max":
-        try:
-            if not float(args.speed) > 0:
-                raise ValueError
-        except ValueError:
-            p.error(f"--speed must be a positive number or max, got {args.speed!r}")
     return p, args
 
 

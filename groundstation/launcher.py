@@ -227,11 +227,11 @@ class Sitl:
 
 
 def parse(argv):
-    from quadcommon.cli import Parser, port
+    from quadcommon.cli import Parser, port, speed
     from flightstack.control.cascade import CASCADES
     p = Parser(prog="scripts/sitl-up", description="Start the plant and the flight controller headless "
                "and wait until the vehicle heartbeats; Ctrl-C or SIGTERM stops both.")
-    p.add_argument("--speed", default="1", help="1 (real time, default), N (N times faster) or max")
+    p.add_argument("--speed", default="1", type=speed, help="1 (real time, default), N (N times faster) or max")
     p.add_argument("--airframe", default="iris")
     p.add_argument("--controller", default="smc-aladrc", choices=CASCADES)
     p.add_argument("--disturbance", default=None, help="a disturbance name or .yaml file for the plant")
@@ -245,15 +245,11 @@ def parse(argv):
     p.add_argument("--home", default=None, help="LAT,LON,ALT of the local origin")
     p.add_argument("--out", action="append", default=[], help="an extra GCS link for the flight controller")
     p.add_argument("--autostart", default=None, help="mission file the flight controller flies on its own")
+    p.add_argument("--signing-key", default=None, metavar="HEX",
+                   help="MAVLink 2 signing key (64 hex digits): the vehicle refuses unsigned GCS packets")
     p.add_argument("--cpu", default="none", help="pin both processes to one CPU: none (default), auto, or N")
     p.add_argument("--ready-timeout", type=float, default=30.0, help="wall seconds to wait for the vehicle")
     args = p.parse_args(argv)
-    if args.speed != "max":
-        try:
-            if not float(args.speed) > 0:
-                raise ValueError
-        except ValueError:
-            p.error(f"--speed must be a positive number or max, got {args.speed!r}")
     if args.cpu not in ("auto", "none"):
         try:
             if int(args.cpu) not in os.sched_getaffinity(0):
@@ -269,7 +265,8 @@ def main(argv=None) -> int:
                      disturbance=args.disturbance, seed=args.seed, gcs_port=args.gcs_port,
                      api_port=args.api_port, sim_port=args.sim_port, rate_hz=args.rate_hz,
                      physics_hz=args.physics_hz, params=args.params, home=args.home,
-                     extra_out=args.out, autostart=args.autostart, cpu=args.cpu)
+                     extra_out=args.out, autostart=args.autostart, cpu=args.cpu,
+                     fc_args=["--signing-key", args.signing_key] if args.signing_key else [])
     stopping = []
 
     def _stop(signum, frame):

@@ -17,6 +17,8 @@ M = mavlink
 REQUEST_TIMEOUT_S = 1.5      # MAVLink's recommended default: COUNT, LIST, CLEAR
 ITEM_TIMEOUT_S = 0.25        # ... and for a single mission item
 RETRIES = 5
+ITEM_RETRIES = 10            # a download asks again for one item this often: each try is cheap
+                             # (250 ms), and over a lossy link five are not always enough
 
 
 class MissionError(RuntimeError):
@@ -110,7 +112,7 @@ def _next(gcs, n: int, types, timeout: float):
 
 
 def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, retries: int = RETRIES,
-             item_timeout_s: float = ITEM_TIMEOUT_S):
+             item_timeout_s: float = ITEM_TIMEOUT_S, item_retries: int = ITEM_RETRIES):
     """The vehicle's mission, item by item with MISSION_REQUEST_INT, then our MISSION_ACK."""
     with gcs.lock:
         n = gcs.count
@@ -128,7 +130,7 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
         raise MissionError("no MISSION_COUNT from the vehicle")
     items = []
     for seq in range(count):
-        for attempt in range(retries + 1):
+        for attempt in range(item_retries + 1):
             gcs.mav.mission_request_int_send(1, 1, seq, mission_type)
             try:
                 deadline = time.monotonic() + item_timeout_s
@@ -142,8 +144,8 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
                                             m.x * scale, m.y * scale, m.z, bool(m.autocontinue)))
                 break
             except TimeoutError:
-                if attempt == retries:
-                    raise MissionError(f"no item {seq} from the vehicle after {retries} retries") from None
+                if attempt == item_retries:
+                    raise MissionError(f"no item {seq} from the vehicle after {item_retries} retries") from None
     gcs.mav.mission_ack_send(1, 1, M.MAV_MISSION_ACCEPTED, mission_type)
     return items
 

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadcommon.config import ConfigError, Section, load_file
+from quadcommon.config import Section, find_named, load_file
 
 AIRFRAME_DIR = Path(__file__).parent / "airframes"
 
@@ -67,14 +67,7 @@ def known_airframes() -> list[str]:
 
 def load_airframe(name_or_path: str) -> Airframe:
     """Load a built-in airframe by name (`iris`, `paper`) or any airframe file by path."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return parse_airframe(load_file(path))
-    builtin = AIRFRAME_DIR / f"{name_or_path}.yaml"
-    if not builtin.exists():
-        raise ConfigError(f"unknown airframe {name_or_path!r}; expected one of "
-                          f"{', '.join(known_airframes())} or a path to a .yaml file")
-    return parse_airframe(load_file(builtin))
+    return parse_airframe(load_file(find_named(name_or_path, AIRFRAME_DIR, "airframe")))
 
 
 AIRFRAME_KEYS = ("name", "mass_kg", "gravity_m_s2", "inertia_kg_m2", "drag_trans_n_s_m",

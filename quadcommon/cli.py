@@ -36,3 +36,11 @@ def port(text: str) -> int:
     if not 0 <= v <= 65535:
         raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
     return v
+
+
+def speed(text: str) -> str:
+    """--speed: 'max' or a positive finite number (kept as text, as the plant parses it)."""
+    if text == "max":
+        return text
+    positive_float(text)
+    return text

@@ -78,6 +78,19 @@ def load_file(path: str | Path) -> "Section":
     return load_text(text, str(path))
 
 
+def find_named(name_or_path: str, folder: Path, kind: str) -> Path:
+    """The file for a built-in `name` in `folder` (name.yaml), or `name_or_path` itself when it
+    is a path; ConfigError listing the built-in names when neither exists."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    builtin = folder / f"{name_or_path}.yaml"
+    if not builtin.exists():
+        names = ", ".join(sorted(p.stem for p in folder.glob("*.yaml")))
+        raise ConfigError(f"unknown {kind} {name_or_path!r}; expected one of {names} or a path to a .yaml file")
+    return builtin
+
+
 _MISSING = object()
 
 

@@ -16,6 +16,7 @@ link-loss timeouts and arming grace, ARCHITECTURE.md "Two clocks").
 from __future__ import annotations
 
 import asyncio
+import importlib.util
 import math
 import os
 import re
@@ -83,6 +84,16 @@ def vehicle_mode(hb) -> tuple[int, int]:
     return (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
 
 
+def wait_reached(gcs: Gcs, seq: int, timeout: float, sim_timeout: float):
+    """MISSION_ITEM_REACHED for seq, already received or still to come (the Gcs lock is
+    re-entrant, so nothing slips in between the look back and the wait)."""
+    with gcs.lock:
+        for m in gcs.messages:
+            if m.get_type() == "MISSION_ITEM_REACHED" and m.seq == seq:
+                return m
+        return gcs.wait_for(lambda m: m.seq == seq, "MISSION_ITEM_REACHED", timeout, sim_timeout=sim_timeout)
+
+
 def gcs_track(gcs: Gcs):
     """(lat, lon, relative alt m) of every GLOBAL_POSITION_INT a Gcs kept."""
     with gcs.lock:
@@ -99,6 +110,9 @@ class MavProxy:
     stays open (EOF makes it exit)."""
 
     def __init__(self, args: list[str], cwd: Path):
+        if importlib.util.find_spec("MAVProxy") is None:
+            pytest.fail("MAVProxy is not installed: scripts/test installs it "
+                        "(pip install --no-deps MAVProxy==1.8.75, see scripts/_venv.sh)")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.p = subprocess.Popen([sys.executable, "-m", "MAVProxy.mavproxy", *args], cwd=cwd, env=env,
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -235,14 +249,16 @@ def test_mavproxy_uploads_arms_switches_modes_and_flies_the_square(tmp_path):
             assert pos and cur
             drift = max(math.dist(p, pos[0]) for p in pos)
             assert drift < 0.3, f"the vehicle moved {drift:.2f} m in Hold"
-            assert {m.seq for m in cur} == {2}, "the mission advanced in Hold"
+            held_at = {m.seq for m in cur}
+            assert len(held_at) == 1, f"the mission advanced in Hold: {sorted(held_at)}"
+            assert held_at.pop() <= n_items - 2, "Hold came too late to leave a corner to resume to"
             assert {m.mission_state for m in cur} == {4}, "MISSION_CURRENT.mission_state is not PAUSED in Hold"
             assert not [m for m in held if m.get_type() == "MISSION_ITEM_REACHED"]
 
             at = mp.send("long DO_SET_MODE 1 4 4")     # resume
             mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 10.0, at)
             mp.expect(r"\bMode MISSION\b", 10.0, at)
-            api.wait_for(lambda m: m.seq == n_items - 2, "MISSION_ITEM_REACHED", 30.0, sim_timeout=120.0)
+            wait_reached(api, n_items - 2, 30.0, sim_timeout=120.0)   # the last corner
             mp.expect(rf"\bwaypoint {n_items - 1}\b", 10.0, at)  # on to the final RTL item
 
             track = gcs_track(api)
@@ -451,6 +467,50 @@ def test_mavsdk_mission_raw_flies_the_qgc_plan(tmp_path):
             assert a == pytest.approx(alt, abs=0.5)
         pos = await sdk.telemetry.position()
         assert horizontal_m(pos.latitude_deg, pos.longitude_deg, home.latitude_deg, home.longitude_deg) < 1.0
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port)
+    finally:
+        gcs.close()
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+def test_mavsdk_action_takeoff_goto_and_land(tmp_path):
+    """The Action plugin's own commands: takeoff with every param NaN (the vehicle climbs to
+    MIS_TAKEOFF_ALT), goto_location (DO_REPOSITION as COMMAND_INT, altitude AMSL), land."""
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    north, east = 8.0 / 111195.0, -6.0 / (111195.0 * math.cos(math.radians(HOME[0])))
+    target = (HOME[0] + north, HOME[1] + east)
+
+    async def flow(sdk: Sdk):
+        _, home, FlightMode = await sdk.ready_to_fly()
+        await sdk.action.set_takeoff_altitude(3.0)
+        assert await sdk.action.get_takeoff_altitude() == pytest.approx(3.0)
+        await sdk.arm_and_wait()
+        await sdk.action.takeoff()
+        await first(sdk.telemetry.subscribe_in_air(), bool, 10.0, "in_air True")
+        await first(sdk.telemetry.subscribe_position(), lambda p: abs(p.relative_altitude_m - 3.0) < 0.2,
+                    20.0, "relative altitude 3 m after takeoff")
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 20.0,
+                    "flight mode HOLD after takeoff")
+
+        await sdk.action.goto_location(target[0], target[1], home.absolute_altitude_m + 4.0, float("nan"))
+        await first(sdk.telemetry.subscribe_position(),
+                    lambda p: horizontal_m(p.latitude_deg, p.longitude_deg, *target) < 0.3
+                    and abs(p.relative_altitude_m - 4.0) < 0.2, 30.0, "at the goto_location target")
+        assert await sdk.telemetry.flight_mode() == FlightMode.HOLD
+
+        await sdk.action.land()
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.LAND, 10.0,
+                    "flight mode LAND")
+        await first(sdk.telemetry.subscribe_in_air(), lambda a: not a, 40.0, "in_air False")
+        await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 20.0, "disarmed after landing")
+        pos = await sdk.telemetry.position()
+        assert horizontal_m(pos.latitude_deg, pos.longitude_deg, *target) < 1.0
 
     try:
         with sitl_pair(tmp_path, gcs_port, api_port):

@@ -180,7 +180,7 @@ def test_empty_mission_clear_and_refusals(pair):
     n = g.count
     g.mav.mission_write_partial_list_send(1, 1, 0, 1, 0)
     assert g._wait_after(n, lambda m: True, "MISSION_ACK", 5).type == M.MAV_MISSION_UNSUPPORTED
-    assert any("Partial mission" in t for t in g.statustexts)
+    g.wait_text("Partial mission updates are not supported")
 
 
 def test_set_current_and_mission_current(pair):

@@ -264,3 +264,46 @@ def test_wrong_command_lines_exit_2_with_one_line(args, expect):
     lines = [l for l in r.stderr.strip().splitlines() if l]
     assert len(lines) == 1, r.stderr
     assert expect in lines[0] and "Traceback" not in r.stderr
+
+
+def test_signing_refuses_unsigned_and_badly_signed_commands(pair_factory):
+    key = bytes(range(32))
+    p = pair_factory(fc_args=["--signing-key", key.hex()])
+    g = p.gcs
+    with pytest.raises(TimeoutError):
+        g.command(400, 1, timeout=1.5, retries=1)               # unsigned: refused
+    assert not g.armed
+    g.sign(key)
+    assert g.arm() == M.MAV_RESULT_ACCEPTED                     # signed with the right key
+    # a second ground station with the wrong key, talking to the vehicle's GCS link directly
+    wrong = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
+    wrong.signing.secret_key = bytes(32)
+    wrong.signing.sign_outgoing = True
+    wrong.signing.link_id = 2
+    wrong.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+    s = socket_udp()
+    disarm = M.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
+    for _ in range(5):
+        s.sendto(disarm.pack(wrong), ("127.0.0.1", p.ports()["fc_gcs0"]))
+    g.wait_sim(2.0)
+    assert g.armed
+    # the same path with the right key does reach the vehicle
+    right = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
+    right.signing.secret_key = key
+    right.signing.sign_outgoing = True
+    right.signing.link_id = 3
+    right.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+    s.sendto(disarm.pack(right), ("127.0.0.1", p.ports()["fc_gcs0"]))
+    s.close()
+    g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=5)
+
+
+def test_gcs_heartbeat_loss_while_armed_triggers_the_configured_action(pair):
+    g = pair.gcs
+    assert g.param_set("COM_DL_LOSS_T", 1.5) == 1.5            # wall seconds, measured at the edge
+    assert g.param_set("NAV_DLL_ACT", 3) == 3                   # land
+    takeoff_and_wait(g)
+    g.stop_heartbeats()
+    g.wait_text("GCS connection lost", timeout=10)
+    g.wait_for(lambda m: m.custom_mode == (4 << 16) | (6 << 24), "HEARTBEAT", timeout=5)   # Land
+    g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=60)

@@ -185,3 +185,37 @@ def test_offboard_tracks_setpoints_and_holds_when_they_stop():
     x0 = v.pos[0]
     v.run_for(3.0)
     assert 2.5 < v.pos[0] - x0 < 3.5
+
+
+def test_a_non_finite_controller_output_never_reaches_the_motors():
+    v, c = armed_and_airborne()
+    real = v.core.cascade.update
+    calls = {"n": 0}
+
+    def broken(meas, ref):
+        calls["n"] += 1
+        out = real(meas, ref)
+        return [math.nan, out[1], out[2], out[3]] if calls["n"] <= 3 else out
+
+    v.core.cascade.update = broken
+    outs = []
+    for _ in range(10):
+        v.step()
+        outs.append(v.core.output.controls)
+    assert all(math.isfinite(u) for o in outs for u in o)
+    assert v.core.nonfinite_count == 3
+    assert any("not finite" in e.text for e in v.events)
+    z = watch(v, 3.0, lambda v: v.pos[2])
+    assert np.all(np.abs(z - 2.5) < 0.1)
+
+
+def test_scheduler_rates_must_divide_the_tick():
+    from flightstack.scheduler import RateError, Scheduler
+    s = Scheduler(500.0, {"navigator": 50.0, "slow": 1.0})
+    due = []
+    for _ in range(20):
+        due.append(s.due("navigator"))
+        s.advance()
+    assert due == [True] + [False] * 9 + [True] + [False] * 9
+    with pytest.raises(RateError, match="not an integer divisor"):
+        Scheduler(500.0, {"navigator": 30.0})

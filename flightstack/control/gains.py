@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from quadcommon.config import ConfigError, Section, load_file
+from quadcommon.config import Section, find_named, load_file
 
 PRESET_DIR = Path(__file__).parent / "presets"
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -90,14 +90,7 @@ def known_presets() -> list[str]:
 
 def load_preset(name_or_path: str) -> CascadeGains:
     """Load a gain preset by name (`iris`, `paper`, `paper-table`) or by file path."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        return parse_preset(load_file(path))
-    builtin = PRESET_DIR / f"{name_or_path}.yaml"
-    if not builtin.exists():
-        raise ConfigError(f"unknown gain preset {name_or_path!r}; expected one of "
-                          f"{', '.join(known_presets())} or a path to a .yaml file")
-    return parse_preset(load_file(builtin))
+    return parse_preset(load_file(find_named(name_or_path, PRESET_DIR, "gain preset")))
 
 
 def _channel(s: Section, name: str) -> ChannelGains:

@@ -69,9 +69,7 @@ class SimLinkCodec:
             if msg_id == HSQ_ID:
                 quat = m
             elif msg_id == LPN_ID and quat is not None:
-                out.append(TruthSample(int(quat.time_usec), tuple(quat.attitude_quaternion),
-                                       (quat.rollspeed, quat.pitchspeed, quat.yawspeed),
-                                       (m.x, m.y, m.z), (m.vx, m.vy, m.vz)))
+                out.append(_truth(quat, m))
             else:
                 self._other(m, out)
         return out
@@ -86,9 +84,7 @@ class SimLinkCodec:
             elif t == "HIL_STATE_QUATERNION":
                 quat = m
             elif t == "LOCAL_POSITION_NED" and quat is not None:
-                out.append(TruthSample(int(quat.time_usec), tuple(quat.attitude_quaternion),
-                                       (quat.rollspeed, quat.pitchspeed, quat.yawspeed),
-                                       (m.x, m.y, m.z), (m.vx, m.vy, m.vz)))
+                out.append(_truth(quat, m))
             else:
                 self._other(m, out)
         return out
@@ -102,3 +98,11 @@ class SimLinkCodec:
                               vel, m.eph * 0.01, m.epv * 0.01, int(m.satellites_visible)))
         elif t == "COMMAND_ACK":
             out.append(SimAck(int(m.command), int(m.result)))
+
+
+def _truth(quat, lpn) -> TruthSample:
+    """Ground truth from a HIL_STATE_QUATERNION (attitude, rates) and the LOCAL_POSITION_NED
+    sent with it (position, velocity)."""
+    return TruthSample(int(quat.time_usec), tuple(quat.attitude_quaternion),
+                       (quat.rollspeed, quat.pitchspeed, quat.yawspeed),
+                       (lpn.x, lpn.y, lpn.z), (lpn.vx, lpn.vy, lpn.vz))

@@ -167,7 +167,10 @@ class Telemetry:
         armed = core.commander.armed
         present = SENSORS | GPS_BIT | CONTROL | BATTERY_BIT | PREARM_BIT
         enabled = SENSORS | GPS_BIT | BATTERY_BIT | PREARM_BIT | (CONTROL if armed else 0)
-        health = (SENSORS if core.estimator.valid else 0) | (GPS_BIT if gps_ok else 0) | CONTROL | BATTERY_BIT
+        # GEOFENCE in health only: there is no fence to breach (MAVProxy reads a missing health
+        # bit as "fence breach")
+        health = ((SENSORS if core.estimator.valid else 0) | (GPS_BIT if gps_ok else 0) | CONTROL | BATTERY_BIT
+                  | S.MAV_SYS_STATUS_GEOFENCE)
         if core.commander.armed or self.prearm_ok():
             health |= PREARM_BIT
         b = core.battery

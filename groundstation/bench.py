@@ -1,0 +1,130 @@
+"""scripts/bench: speed figures, printed (never asserted: they depend on the machine).
+
+In process: control step cost per cascade, plant step cost, real-time factor of the spiral.
+End to end over UDP and MAVLink: the lockstep real-time factor of a 20 s hover-and-move flight
+at --speed max, its ratio to the in-process figure, pacing lateness at --speed 1, the time to
+upload a 500-item mission, and the wall time of `scripts/fly missions/spiral.yaml --launch
+--speed max`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from closedloop import bench as inprocess
+from groundstation.client import Gcs
+from groundstation.launcher import Sitl, SitlConfig, free_udp_port
+from groundstation.missionclient import upload
+from quadcommon import mission as mi
+
+ROOT = Path(__file__).resolve().parents[1]
+HOVER_AND_MOVE = """# scripts/bench's flight: 20 s of hover and moves
+name: bench
+trajectory: waypoints
+takeoff_alt_m: 2
+items:
+  - {pos: [0, 0, 2], hold_s: 3}
+  - {pos: [5, 0, 2], hold_s: 3, accept_m: 0.3}
+  - {pos: [5, 5, 3], hold_s: 3, accept_m: 0.3}
+  - {pos: [0, 0, 2], hold_s: 2, accept_m: 0.3}
+"""
+
+
+def _pair(tmp: Path, speed: str, **kw):
+    gcs = Gcs("udpin:127.0.0.1:0")
+    stats = tmp / f"plant-{speed}.json"
+    cfg = SitlConfig(speed=speed, gcs_port=gcs.conn.port.getsockname()[1], api_port=free_udp_port(),
+                     sim_port=free_udp_port(), plant_args=["--stats", str(stats)], **kw)
+    log = open(tmp / f"sitl-{speed}.log", "w")
+    sitl = Sitl(cfg, log=log)
+    sitl.start()
+    why = sitl.wait_ready(30.0)
+    if why:
+        raise RuntimeError(f"SITL did not start: {why}")
+    gcs.wait_heartbeat(10.0)
+    return sitl, gcs, stats
+
+
+def lockstep_rtf(tmp: Path) -> dict:
+    """Autostart the hover-and-move mission at --speed max; the plant's own count of simulated
+    and wall time from the first step to the landing."""
+    mission = tmp / "bench.yaml"
+    mission.write_text(HOVER_AND_MOVE)
+    sitl, gcs, stats = _pair(tmp, "max", autostart=str(mission))
+    try:
+        gcs.wait_text("Mission finished", timeout=120)
+        t_end = gcs.sim_time
+    finally:
+        gcs.close()
+        sitl.stop()
+    s = json.loads(stats.read_text())
+    return dict(flight_s=t_end, rtf=s["real_time_factor"], steps=s["steps"],
+                plant_busy_us=s["plant_busy_per_step_us"], fc_wait_us=s["fc_wait_per_step_us"])
+
+
+def pacing_at_speed_1(tmp: Path, seconds: float = 8.0) -> dict:
+    sitl, gcs, stats = _pair(tmp, "1")
+    try:
+        gcs.arm()
+        gcs.takeoff()
+        time.sleep(seconds)
+    finally:
+        gcs.close()
+        sitl.stop()
+    s = json.loads(stats.read_text())
+    return dict(p50_ms=s["lateness_p50_ms"], p99_ms=s["lateness_p99_ms"], missed=s["missed_fraction"],
+                rtf=s["real_time_factor"], slips=s["slips"])
+
+
+def upload_500(tmp: Path) -> float:
+    sitl, gcs, _ = _pair(tmp, "max")
+    items = [mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0.1, 0.5, 0.0, math.nan, float(k % 20),
+                            float(k // 20), -5.0) for k in range(500)]
+    try:
+        t0 = time.perf_counter()
+        upload(gcs, items)
+        return time.perf_counter() - t0
+    finally:
+        gcs.close()
+        sitl.stop()
+
+
+def fly_spiral_wall(tmp: Path) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "groundstation.fly", "missions/spiral.yaml", "--launch", "--speed",
+                        "max", "--quiet", "--no-plots", "--out", str(tmp / "fly")], cwd=ROOT,
+                       capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"scripts/fly failed: {r.stderr.strip()}")
+    return wall
+
+
+def main() -> int:
+    out = inprocess.report()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        print("end to end: two processes, MAVLink over UDP on loopback, lockstep")
+        ls = lockstep_rtf(tmp)
+        ratio = ls["rtf"] / out["smc-aladrc"]["inprocess_rtf"]
+        print(f"  hover-and-move flight ({ls['flight_s']:.1f} s simulated) at --speed max: {ls['rtf']:.1f}x real time "
+              f"({ratio * 100:.0f} % of the in-process figure); per 2 ms step the plant is busy "
+              f"{ls['plant_busy_us']:.0f} us and waits {ls['fc_wait_us']:.0f} us for the flight controller")
+        pc = pacing_at_speed_1(tmp)
+        print(f"  --speed 1: control-tick lateness p50 {pc['p50_ms']:.3f} ms, p99 {pc['p99_ms']:.3f} ms, "
+              f"missed {pc['missed'] * 100:.2f} % of ticks (later than one period), {pc['slips']} re-anchors, "
+              f"{pc['rtf']:.3f}x real time")
+        up = upload_500(tmp)
+        print(f"  mission upload, 500 items over loopback: {up:.2f} s")
+        fw = fly_spiral_wall(tmp)
+        print(f"  scripts/fly missions/spiral.yaml --launch --speed max: {fw:.1f} s wall, start to finish")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
