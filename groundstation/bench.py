@@ -81,6 +81,30 @@ def pacing_at_speed_1(tmp: Path, seconds: float = 8.0) -> dict:
                 rtf=s["real_time_factor"], slips=s["slips"])
 
 
+def bare_sleep_loop(seconds: float = 4.0, period_s: float = 0.002) -> dict:
+    """The machine's own pacing floor: a loop that only waits in select() for 2 ms deadlines,
+    with no simulation and no link. The --speed 1 figures cannot be better than this."""
+    import select
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    n = int(seconds / period_s)
+    late = []
+    w0 = time.monotonic()
+    for k in range(n):
+        deadline = w0 + k * period_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                break
+            select.select([s], [], [], remaining)
+        late.append(time.monotonic() - deadline)
+    s.close()
+    late.sort()
+    return dict(p50_ms=late[n // 2] * 1e3, p99_ms=late[int(n * 0.99)] * 1e3,
+                missed=sum(x > period_s for x in late) / n)
+
+
 def upload_500(tmp: Path) -> float:
     sitl, gcs, _ = _pair(tmp, "max")
     items = [mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0.1, 0.5, 0.0, math.nan, float(k % 20),
@@ -119,6 +143,9 @@ def main() -> int:
         print(f"  --speed 1: control-tick lateness p50 {pc['p50_ms']:.3f} ms, p99 {pc['p99_ms']:.3f} ms, "
               f"missed {pc['missed'] * 100:.2f} % of ticks (later than one period), {pc['slips']} re-anchors, "
               f"{pc['rtf']:.3f}x real time")
+        base = bare_sleep_loop()
+        print(f"  (this machine's floor: a bare select() loop on 2 ms deadlines, no simulation: p50 "
+              f"{base['p50_ms']:.3f} ms, p99 {base['p99_ms']:.3f} ms, missed {base['missed'] * 100:.2f} %)")
         up = upload_500(tmp)
         print(f"  mission upload, 500 items over loopback: {up:.2f} s")
         fw = fly_spiral_wall(tmp)
