@@ -59,7 +59,7 @@ def spiral_text(wind: bool) -> str:
         f"# yaw {SPIRAL_YAW_DEG:g} deg, for {SPIRAL_DURATION_S:g} s, sampled every {SPIRAL_SAMPLE_S:g} s. "
         "timed-spline (MIS_TRAJ 2) flies a smooth\n",
         "# spline through the samples at t_k = the sum of the holds before item k, and feeds its\n",
-        "# velocity and acceleration forward to the controller.\n",
+        "# velocity and acceleration forward to the controller. Then it lands where it ends.\n",
     ]
     if wind:
         lines.append("# The world blows the paper's eq. 38 gusts, scaled by 0.1 (at full scale the x\n"
@@ -82,6 +82,7 @@ def spiral_text(wind: bool) -> str:
         hold = SPIRAL_LAST_HOLD_S if k == n else SPIRAL_SAMPLE_S
         pos = ", ".join(num(v) for v in spiral_pos(t))
         lines.append(f"  - {{pos: [{pos}], hold_s: {num(hold)}}}   # t = {t:g} s\n")
+    lines.append("  - {type: land}\n")
     return "".join(lines)
 
 

@@ -2,7 +2,7 @@
 # The paper's spiral, eq. 37: x = 0.8 cos(0.6t), y = 0.5 sin(0.3t), z = 1.8 + 0.8t (ENU m),
 # yaw 60 deg, for 20 s, sampled every 0.5 s. timed-spline (MIS_TRAJ 2) flies a smooth
 # spline through the samples at t_k = the sum of the holds before item k, and feeds its
-# velocity and acceleration forward to the controller.
+# velocity and acceleration forward to the controller. Then it lands where it ends.
 # The world blows the paper's eq. 38 gusts, scaled by 0.1 (at full scale the x
 # term alone exceeds what the airframe can produce; see README).
 name: spiral-wind
@@ -54,3 +54,4 @@ items:
   - {pos: [0.3148, -0.2753, 17], hold_s: 0.5}   # t = 19 s
   - {pos: [0.5181, -0.2099, 17.4], hold_s: 0.5}   # t = 19.5 s
   - {pos: [0.6751, -0.1397, 17.8], hold_s: 2}   # t = 20 s
+  - {type: land}

@@ -70,8 +70,9 @@ def test_spiral_is_eq37_sampled_every_half_second():
     plan = load_mission(MISSIONS / "spiral.yaml")
     assert (plan.trajectory, plan.mis_traj, plan.has_disturbance) == ("timed-spline", 2, False)
     assert plan.params == {"MIS_START_T": 0.0}     # timed: no start time given, so none lingers
-    assert len(plan.items) == 42
-    takeoff, points = plan.items[0], plan.items[1:]
+    assert len(plan.items) == 43
+    takeoff, points, land = plan.items[0], plan.items[1:-1], plan.items[-1]
+    assert land.command == NAV_LAND and (land.x, land.y, land.z) == (-0.1397, 0.6751, 0.0)
     assert (takeoff.command, takeoff.frame, takeoff.z) == (NAV_TAKEOFF, FRAME_LOCAL_NED, -1.8)
     assert takeoff.param4 == 30.0                        # ENU yaw 60 deg = NED heading 30 deg
     assert len(points) == 41
