@@ -307,3 +307,28 @@ def test_gcs_heartbeat_loss_while_armed_triggers_the_configured_action(pair):
     g.wait_text("GCS connection lost", timeout=10)
     g.wait_for(lambda m: m.custom_mode == (4 << 16) | (6 << 24), "HEARTBEAT", timeout=5)   # Land
     g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=60)
+
+
+def test_set_mode_message_ping_timesync_and_requested_streams(pair):
+    g = pair.gcs
+    takeoff_and_wait(g)
+    # QGC's way of changing PX4 modes: the SET_MODE message, no ACK, the heartbeat confirms
+    g.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (4 << 16) | (5 << 24))      # Return
+    g.wait_for(lambda m: m.custom_mode == (4 << 16) | (5 << 24), "HEARTBEAT", timeout=5)
+    g.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (4 << 16) | (3 << 24))      # Hold
+    g.wait_for(lambda m: m.custom_mode == (4 << 16) | (3 << 24), "HEARTBEAT", timeout=5)
+    g.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 2 << 16)                    # Altitude
+    g.wait_text("not supported", "manual")
+    assert g.mode == "HOLD"
+    assert g.set_mode("POSCTL") == M.MAV_RESULT_DENIED
+    # a stream message on request, at once
+    att = g.request(M.MAVLINK_MSG_ID_ATTITUDE)
+    assert abs(att.roll) < 0.1
+    # PING and TIMESYNC are answered
+    n = g.count
+    g.mav.ping_send(123456, 7, 0, 0)
+    p = g._wait_after(n, lambda m: m.seq == 7, "PING", 5)
+    assert p.time_usec == 123456 and p.target_system == 255
+    g.mav.timesync_send(0, 99)
+    ts = g._wait_after(n, lambda m: m.ts1 == 99, "TIMESYNC", 5)
+    assert ts.tc1 > 0
