@@ -34,6 +34,22 @@ class Gcs:
         self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component,
                                                dialect="common")
         self.mav = self.conn.mav
+        # pymavlink's UDP server socket is not thread-safe: sending iterates the set of peers that
+        # the reader thread adds to. One lock around writes and reads of that set keeps the
+        # heartbeat thread from dying of "set changed size during iteration".
+        self._io = threading.Lock()
+        write, recv = self.conn.write, self.conn.recv
+
+        def locked_write(buf):
+            with self._io:
+                return write(buf)
+
+        def locked_recv(n=None):
+            with self._io:
+                return recv(n)
+
+        self.conn.write = locked_write
+        self.conn.recv = locked_recv
         self.lock = threading.Condition()
         self.messages: deque = deque(maxlen=keep)     # the newest messages, in arrival order
         self.count = 0                                # messages ever received
@@ -97,7 +113,7 @@ class Gcs:
             try:
                 self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                         mavlink.MAV_STATE_ACTIVE)
-            except OSError:
+            except Exception:       # a ground station keeps heartbeating whatever one send did
                 pass
             self._stop.wait(1.0)
 

@@ -303,6 +303,7 @@ def test_gcs_heartbeat_loss_while_armed_triggers_the_configured_action(pair):
     assert g.param_set("COM_DL_LOSS_T", 1.5) == 1.5            # wall seconds, measured at the edge
     assert g.param_set("NAV_DLL_ACT", 3) == 3                   # land
     takeoff_and_wait(g)
+    time.sleep(2.5)           # GCS heartbeats are 1 Hz of wall time: let the vehicle hear some
     g.stop_heartbeats()
     g.wait_text("GCS connection lost", timeout=10)
     g.wait_for(lambda m: m.custom_mode == (4 << 16) | (6 << 24), "HEARTBEAT", timeout=5)   # Land
