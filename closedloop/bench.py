@@ -12,7 +12,6 @@ import time
 from flightstack.control.cascade import CASCADES, Cascade, Measurement
 from flightstack.control.gains import load_preset
 from quadcommon.airframe import load_airframe
-from quadcommon.frames import quat_to_euler
 from closedloop.cases import spiral
 from closedloop.runner import run
 from sitl.plant import Plant

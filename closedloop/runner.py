@@ -13,7 +13,7 @@ from __future__ import annotations
 import gc
 import random
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -47,7 +47,6 @@ class Trace:
     saturated: np.ndarray       # bool, (n,)
     z3: np.ndarray              # LESO total-disturbance estimates, x y z roll pitch yaw, (n, 6)
     dist_true: np.ndarray       # injected disturbance accelerations, (n, 6)
-    gains_kp: np.ndarray = field(default=None)   # position Kp per axis, (n, 3)
 
     @property
     def diverged(self) -> bool:
@@ -111,7 +110,6 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
 
     lesos = [c.leso for c in ctl.pos + ctl.att if hasattr(c, "leso")] or None
-    kp_src = [getattr(c, "adapt", c) for c in ctl.pos]
     n = int(round(duration_s * control_hz))
     dt = 1.0 / control_hz
     rows = []
@@ -143,7 +141,7 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             thrust = plant.motors.mean_n if not literal else ctl.thrust_cmd_n
             append((t, meas.pos, meas.vel, meas.att, ref.pos, ref.yaw, ctl.target_att, tuple(thrust),
                     ctl.saturated, [o.z3 for o in lesos] if lesos else _ZERO6,
-                    plant.last_disturbance, [o.kp for o in kp_src]))
+                    plant.last_disturbance))
             if status != "ok":
                 break
             if (abs(meas.pos[0] - ref.pos[0]) > DIVERGED_ERROR_M or abs(meas.pos[1] - ref.pos[1]) > DIVERGED_ERROR_M
@@ -172,9 +170,8 @@ def _cyclic_gc_paused():
 
 
 def _trace(meta: dict, status: str, rows: list) -> Trace:
-    cols = list(zip(*rows)) if rows else [()] * 12
+    cols = list(zip(*rows)) if rows else [()] * 11
     arr = lambda i, w: np.array(cols[i], dtype=float).reshape(-1, w) if w > 1 else np.array(cols[i], dtype=float)
     return Trace(meta=meta, status=status, t=arr(0, 1), pos=arr(1, 3), vel=arr(2, 3), att=arr(3, 3),
                  ref_pos=arr(4, 3), ref_yaw=arr(5, 1), target_att=arr(6, 3), thrust_n=arr(7, 4),
-                 saturated=np.array(cols[8], dtype=bool), z3=arr(9, 6), dist_true=arr(10, 6),
-                 gains_kp=arr(11, 3))
+                 saturated=np.array(cols[8], dtype=bool), z3=arr(9, 6), dist_true=arr(10, 6))

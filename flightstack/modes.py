@@ -61,6 +61,3 @@ def describe_px4(main: int, sub: int) -> str:
         return _MAIN_NAMES[main]
     return f"main {main} sub {sub}"
 
-
-def mode_from_custom(custom_mode: int) -> tuple[int, int]:
-    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF

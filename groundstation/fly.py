@@ -128,7 +128,6 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
             raise FlightFailed(f"the mission did not finish within {sim_limit - t_start:.0f} s of simulated time")
         if time.monotonic() > end_wall:
             raise FlightFailed(f"the mission did not finish within {timeout_s:.0f} s of wall time")
-        hb = gcs.heartbeat()
         if time.monotonic() - last_status > 1.0 and not quiet:
             last_status = time.monotonic()
             p = gcs.position_ned()

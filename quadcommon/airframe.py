@@ -61,10 +61,6 @@ def lag_factors(tau_s: float, h_s: float) -> tuple[float, float]:
     return 1.0 - e, 1.0 - tau_s / h_s * (1.0 - e)
 
 
-def known_airframes() -> list[str]:
-    return sorted(p.stem for p in AIRFRAME_DIR.glob("*.yaml"))
-
-
 def load_airframe(name_or_path: str) -> Airframe:
     """Load a built-in airframe by name (`iris`, `paper`) or any airframe file by path."""
     return parse_airframe(load_file(find_named(name_or_path, AIRFRAME_DIR, "airframe")))

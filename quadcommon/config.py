@@ -67,15 +67,18 @@ def load_text(text: str, source: str) -> "Section":
     return Section(data, source, "", 1)
 
 
-def load_file(path: str | Path) -> "Section":
-    path = Path(path)
+def read_text(path: str | Path) -> str:
+    """A data file's text; ConfigError (naming the file) if it cannot be read as UTF-8."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a UTF-8 text file") from None
-    return load_text(text, str(path))
+
+
+def load_file(path: str | Path) -> "Section":
+    return load_text(read_text(path), str(path))
 
 
 def find_named(name_or_path: str, folder: Path, kind: str) -> Path:

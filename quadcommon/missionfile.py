@@ -59,7 +59,7 @@ from json.scanner import NUMBER_RE
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from quadcommon.config import ConfigError, Section, load_text
+from quadcommon.config import ConfigError, Section, load_text, read_text
 from quadcommon.frames import enu_to_ned, yaw_enu_to_ned
 from quadcommon.mission import (
     DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_LOCAL_NED, FRAME_MISSION, NAV_COMMANDS,
@@ -75,12 +75,7 @@ def load_mission(path: str | Path) -> MissionPlan:
     """Read a mission file (YAML, QGC .plan or QGC WPL 110); raises ConfigError."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{source}: not a UTF-8 text file") from None
+    text = read_text(path)
     ext = path.suffix.lower()
     if ext in (".yaml", ".yml"):
         return _load_yaml(text, source)

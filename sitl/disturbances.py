@@ -12,7 +12,6 @@ import math
 import random
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from quadcommon.config import ConfigError, Section, load_file, load_text
 

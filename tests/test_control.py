@@ -13,7 +13,7 @@ from flightstack.control.attitude_ref import AttitudeReference
 from flightstack.control.cascade import Cascade, Measurement, Reference
 from flightstack.control.gains import AdaptiveGains, load_preset
 from flightstack.control.leso import Leso, leso_gains
-from flightstack.control.mixer import ActuatorModel, Mixer
+from flightstack.control.mixer import Mixer
 from flightstack.control.td import TrackingDifferentiator, fhan
 
 IRIS = load_airframe("iris")

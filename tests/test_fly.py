@@ -1,7 +1,6 @@
 """scripts/fly flying the committed missions through the real pair over UDP, and the headless
 autostart's determinism. Bands over simulated time, from the tool's own metrics.json."""
 import json
-import math
 
 import pytest
 

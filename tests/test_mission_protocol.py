@@ -10,7 +10,7 @@ from groundstation.missionclient import MissionError, clear, download, upload
 from pymavlink.dialects.v20 import common as mavlink
 from quadcommon import mission as mi
 from quadcommon.missionfile import load_mission
-from tests.sitl_harness import LossyProxy, Pair
+from tests.sitl_harness import LossyProxy
 
 pytestmark = pytest.mark.slow
 M = mavlink
@@ -90,7 +90,7 @@ def test_a_broken_upload_keeps_the_old_mission(pair):
     # 1. the sender goes silent half way: the vehicle times out and cancels
     n = g.count
     g.mav.mission_count_send(1, 1, 5, 0)
-    req = g._wait_after(n, lambda m: m.seq == 0, "MISSION_REQUEST_INT", 5)
+    g._wait_after(n, lambda m: m.seq == 0, "MISSION_REQUEST_INT", 5)
     it = old[0]
     g.mav.mission_item_int_send(1, 1, 0, it.frame, it.command, 1, 1, 0, 0, 0, math.nan, 0, 0, it.z, 0)
     ack = g._wait_after(n, lambda m: True, "MISSION_ACK", 5)

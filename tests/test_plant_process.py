@@ -374,7 +374,7 @@ def test_stale_and_duplicate_actuator_messages_are_ignored(start_plant, fc_facto
 
 def test_lockstep_flag_and_unused_channels_do_not_matter(start_plant, fc_factory):
     plant, fc = connect(start_plant, fc_factory, "--speed", "max")
-    step = fc.step()
+    assert fc.step().time_usec == 0
     fc.send(fc.pack(mavlink.MAVLink_hil_actuator_controls_message(
         0, [0.0] * 4 + [-1.0] * 12, mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0)))
     assert fc.step().time_usec == PERIOD_US

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from groundstation.client import Gcs, MODES
+from groundstation.client import Gcs
 from groundstation.launcher import free_udp_port
 from pymavlink.dialects.v20 import common as mavlink
 from tests.sitl_harness import ROOT, run_cli

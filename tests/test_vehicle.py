@@ -5,14 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from closedloop.cases import spiral, step_level
+from closedloop.cases import spiral
 from closedloop.vehicle import InProcessMission, InProcessVehicle
 from flightstack.commander import WallFacts
 from flightstack.events import Result
 from flightstack.modes import Mode
+from flightstack.estimator import TruthSample
 from flightstack.offboard import OffboardStore, Setpoint
 from quadcommon import mission as mi
-from quadcommon.frames import enu_to_ned, ned_to_enu
+from quadcommon.frames import enu_to_ned
 
 
 def armed_and_airborne(alt=2.5):
@@ -68,10 +69,8 @@ def test_arming_needs_a_gps_fix():
     v.core.gps = None
     for _ in range(10):
         v.core.tick(v.time_us)
-    st = v.plant.snapshot()
     c = v.core.commander
-    v.core.on_truth(__import__("flightstack.estimator", fromlist=["TruthSample"]).TruthSample(
-        0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    v.core.on_truth(TruthSample(0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
     r = c.arm(0.0, v.core.state, v.core.readiness())
     assert r.result == Result.DENIED and "GPS" in r.reason
     assert not c.armed

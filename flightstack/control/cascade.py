@@ -16,7 +16,6 @@ ZYX Euler angles, SI units.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import NamedTuple
 
 from quadcommon.airframe import Airframe
@@ -124,9 +123,6 @@ class Cascade:
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
         self.roll_rate_ff.configure(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff.configure(gains.att_ff_tau_s, dt)
-
-    def set_gain_scale(self, scale: float) -> None:
-        self.set_gains(replace(self.gains, pos_gain_scale=scale))
 
     # -- running -------------------------------------------------------------------------
     def reset(self, m: Measurement, thrust_n: float | None = None) -> None:

@@ -84,10 +84,6 @@ class CascadeGains:
         return replace(self, smc=smc)
 
 
-def known_presets() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-
-
 def load_preset(name_or_path: str) -> CascadeGains:
     """Load a gain preset by name (`iris`, `paper`, `paper-table`) or by file path."""
     return parse_preset(load_file(find_named(name_or_path, PRESET_DIR, "gain preset")))

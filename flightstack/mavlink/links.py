@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import errno
 import socket
-import time
 from dataclasses import dataclass, field
 
 PEER_TIMEOUT_S = 10.0
@@ -126,6 +125,3 @@ class Link:
     def close(self) -> None:
         self.sock.close()
 
-
-def wall_now() -> float:
-    return time.monotonic()
