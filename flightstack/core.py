@@ -19,7 +19,8 @@ from flightstack.events import Event, Severity
 from flightstack.params import ParamRegistry, cascade_gains, cascade_kind
 from flightstack.scheduler import Scheduler
 
-NAV_HZ = 50.0
+NAV_HZ = 50.0                    # commander and navigator
+BATTERY_HZ = 50.0
 BATTERY_LOW = 0.25
 BATTERY_CRITICAL = 0.10
 
@@ -53,7 +54,8 @@ class FlightCore:
         self.rate_hz = rate_hz
         self.dt = 1.0 / rate_hz
         self.geo_home = home              # geodetic origin of the local frame (what GPS refers to)
-        self.sched = Scheduler(rate_hz, {"navigator": NAV_HZ})
+        self.sched = Scheduler(rate_hz, {"navigator": NAV_HZ, "battery": BATTERY_HZ})
+        self._battery_dt = 1.0 / BATTERY_HZ
         self.estimator = estimator or TruthEstimator()
         self.commander = Commander(params)
         self.commander.on_flight_start = self._flight_start
@@ -143,8 +145,10 @@ class FlightCore:
                 self.reference = None
         else:
             self.reference = None
-        tmax = self.airframe.thrust_max_n
-        self.battery.update([c * tmax for c in controls], self.dt, cmd.armed)
+        if self.sched.due("battery"):
+            # slow-varying: integrated at the battery task's rate, over its period
+            tmax = self.airframe.thrust_max_n
+            self.battery.update([c * tmax for c in controls], self._battery_dt, cmd.armed)
         self.output = Output(controls, cmd.armed)
         self.sched.advance()
         self.ticks += 1
