@@ -20,9 +20,10 @@ M = mavlink
 
 
 def takeoff_and_wait(g: Gcs, alt=None):
+    n = g.count
     assert g.arm() == M.MAV_RESULT_ACCEPTED
     assert g.takeoff(alt) == M.MAV_RESULT_ACCEPTED
-    g.wait_for(lambda m: m.text.startswith("Takeoff complete"), "STATUSTEXT", timeout=60)
+    g._wait_after(n, lambda m: m.text.startswith("Takeoff complete"), "STATUSTEXT", 60)
 
 
 def test_connect_and_handshake(pair):
@@ -88,8 +89,9 @@ def test_takeoff_to_param7_relative_and_amsl(pair):
     takeoff_and_wait(g, 4.0)                                    # relative (MAVProxy style)
     g.wait_sim(2.0)
     assert abs(-g.position_ned()[2] - 4.0) < 0.1
+    n = g.count
     assert g.takeoff(488.0 + 6.0) == M.MAV_RESULT_ACCEPTED      # AMSL (QGC style)
-    g.wait_for(lambda m: m.text.startswith("Takeoff complete"), "STATUSTEXT", timeout=60)
+    g._wait_after(n, lambda m: m.text.startswith("Takeoff complete"), "STATUSTEXT", 60)
     g.wait_sim(2.0)
     assert abs(-g.position_ned()[2] - 6.0) < 0.1
 
@@ -128,7 +130,7 @@ def test_arm_while_not_ready_is_denied_with_a_reason(pair_factory):
     g = p.gcs
     g.wait_sim(1.0)
     assert g.arm() == M.MAV_RESULT_DENIED
-    g.wait_for(lambda m: "GPS" in m.text, "STATUSTEXT", timeout=5)
+    g.wait_text("Preflight Fail", "GPS")
     assert any(t.startswith("Arming denied") for t in g.statustexts)
     assert not g.armed
     st = g.latest["SYS_STATUS"]
