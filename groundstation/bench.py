@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from closedloop import bench as inprocess
+from quadcommon.cli import Parser
 from groundstation.client import Gcs
 from groundstation.launcher import Sitl, SitlConfig, free_udp_port
 from groundstation.missionclient import upload
@@ -129,8 +130,19 @@ def fly_spiral_wall(tmp: Path) -> float:
     return wall
 
 
-def main() -> int:
+def build_parser() -> Parser:
+    p = Parser(prog="scripts/bench", description="Print speed figures: in process, then end to end over "
+               "UDP and MAVLink with the two real processes (about a minute). Nothing is asserted.")
+    p.add_argument("--in-process", action="store_true",
+                   help="only the in-process figures (a few seconds; no processes started)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     out = inprocess.report()
+    if args.in_process:
+        return 0
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         print("end to end: two processes, MAVLink over UDP on loopback, lockstep")

@@ -95,6 +95,7 @@ def _cli(*args):
     (["-m", "closedloop", "--disturbance", "storm"], "unknown disturbance 'storm'"),
     (["-m", "closedloop", "--bogus"], "unrecognized arguments: --bogus"),
     (["-m", "closedloop.paper"], "--out"),
+    (["-m", "groundstation.bench", "--bogus"], "unrecognized arguments: --bogus"),
     (["-m", "closedloop.paper", "--out", "/tmp/x", "--rates", "300"], "--rates"),
 ])
 def test_bad_command_lines_exit_2_with_one_line(args, expect):
