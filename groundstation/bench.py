@@ -43,11 +43,16 @@ def _pair(tmp: Path, speed: str, **kw):
                      sim_port=free_udp_port(), plant_args=["--stats", str(stats)], **kw)
     log = open(tmp / f"sitl-{speed}.log", "w")
     sitl = Sitl(cfg, log=log)
-    sitl.start()
-    why = sitl.wait_ready(30.0)
-    if why:
-        raise RuntimeError(f"SITL did not start: {why}")
-    gcs.wait_heartbeat(10.0)
+    try:
+        sitl.start()
+        why = sitl.wait_ready(30.0)
+        if why:
+            raise RuntimeError(f"SITL did not start: {why}")
+        gcs.wait_heartbeat(10.0)
+    except BaseException:
+        gcs.close()
+        sitl.stop()     # a pair that did not come up must not outlive the benchmark
+        raise
     return sitl, gcs, stats
 
 
