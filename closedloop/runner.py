@@ -109,7 +109,7 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     rng = random.Random(seed)
     noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
 
-    lesos = [c.leso for c in ctl.pos + ctl.att if hasattr(c, "leso")] or None
+    lesos = [c.leso for c in ctl.pos_channels + ctl.att_channels if hasattr(c, "leso")] or None
     n = int(round(duration_s * control_hz))
     dt = 1.0 / control_hz
     rows = []
@@ -128,8 +128,8 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             if noisy:
                 gauss = rng.gauss
                 meas = meas._replace(
-                    pos=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos),
-                    att=tuple(v + gauss(0.0, noise_att_rad) for v in meas.att))
+                    pos_enu_m=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos_enu_m),
+                    att_rad=tuple(v + gauss(0.0, noise_att_rad) for v in meas.att_rad))
             ref = ref_fn(t)
             if k == 0:
                 ctl.reset(meas)
@@ -139,13 +139,13 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             if plant.status is not Status.OK:
                 status = plant.status.value
             thrust = plant.motors.mean_n if not literal else ctl.thrust_cmd_n
-            append((t, meas.pos, meas.vel, meas.att, ref.pos, ref.yaw, ctl.target_att, tuple(thrust),
+            append((t, meas.pos_enu_m, meas.vel_enu_m_s, meas.att_rad, ref.pos_enu_m, ref.yaw_rad, ctl.target_att, tuple(thrust),
                     ctl.saturated, [o.z3 for o in lesos] if lesos else _ZERO6,
                     plant.last_disturbance))
             if status != "ok":
                 break
-            if (abs(meas.pos[0] - ref.pos[0]) > DIVERGED_ERROR_M or abs(meas.pos[1] - ref.pos[1]) > DIVERGED_ERROR_M
-                    or abs(meas.pos[2] - ref.pos[2]) > DIVERGED_ERROR_M):
+            if (abs(meas.pos_enu_m[0] - ref.pos_enu_m[0]) > DIVERGED_ERROR_M or abs(meas.pos_enu_m[1] - ref.pos_enu_m[1]) > DIVERGED_ERROR_M
+                    or abs(meas.pos_enu_m[2] - ref.pos_enu_m[2]) > DIVERGED_ERROR_M):
                 status = "diverged"
                 break
     meta = dict(airframe=af.name, controller=cascade, gain_scale=gain_scale, mode=mode,

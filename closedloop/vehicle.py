@@ -9,8 +9,8 @@ from quadcommon.airframe import load_airframe
 from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd
 from quadcommon.geodesy import DEFAULT_HOME, Home
 from flightstack.control.gains import load_preset
-from flightstack.core import FlightCore, GpsFix
-from flightstack.estimator import TruthSample
+from flightstack.core import FlightCore
+from flightstack.inputs import GpsFix, TruthSample
 from flightstack.params import build_registry
 from sitl import disturbances
 from sitl.plant import Plant
@@ -83,7 +83,7 @@ class InProcessMission:
     def behaviour(self, t, state):
         from flightstack.mission.executor import MissionBehaviour, to_targets
         core = self.v.core
-        home = core.commander.home or state.pos
+        home = core.commander.home or state.pos_enu_m
         b = MissionBehaviour(t, state, core.params, to_targets(self.items, core.geo_home, home),
                              self.current, int(core.params.get("MIS_TRAJ")), core.commander.ground_z, home)
         self.behaviour_obj = b

@@ -20,8 +20,9 @@ from quadcommon.config import ConfigError, load_file
 from quadcommon.geodesy import DEFAULT_HOME, Home
 from flightstack.commander import WallFacts
 from flightstack.control.gains import load_preset
-from flightstack.core import FlightCore, GpsFix
-from flightstack.estimator import TruthEstimator, TruthSample
+from flightstack.core import FlightCore
+from flightstack.estimator import TruthEstimator
+from flightstack.inputs import GpsFix, TruthSample
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink.gcs import GcsServer
 from flightstack.mavlink.links import LinkError, parse_url

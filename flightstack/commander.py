@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from flightstack.control.cascade import Reference
-from flightstack.estimator import VehicleState
+from flightstack.inputs import VehicleState
 from flightstack.events import ACCEPTED, Event, LandedState, Reply, Result, Severity
 from flightstack.modes import Mode
 from flightstack.navigator import (Behaviour, GroundIdle, HoldBehaviour, LandBehaviour,
@@ -121,7 +121,7 @@ class Commander:
             self.behaviour = LandBehaviour(t, state, self.p, self.ground_z)
             self.landed = LandedState.LANDING
         elif mode == Mode.RTL:
-            self.behaviour = RtlBehaviour(t, state, self.p, self.home or state.pos)
+            self.behaviour = RtlBehaviour(t, state, self.p, self.home or state.pos_enu_m)
         else:
             self.behaviour = self.providers[mode].behaviour(t, state)
 
@@ -151,7 +151,7 @@ class Commander:
         self.took_off = False
         self.touchdown_t = None
         self.landed = LandedState.ON_GROUND
-        self.set_home(state.pos)
+        self.set_home(state.pos_enu_m)
         self.say("Armed", Severity.INFO)
         self._enter(t, state, self.mode)
         return ACCEPTED
@@ -194,7 +194,7 @@ class Commander:
         if not (math.isfinite(alt_m) and 0.1 <= alt_m <= 500.0):
             return Reply(Result.DENIED, f"Takeoff denied: altitude {alt_m:g} m above home is out of range")
         if self.flying and self.landed == LandedState.IN_AIR and state is not None \
-                and state.pos[2] - self.ground_z >= alt_m:
+                and state.pos_enu_m[2] - self.ground_z >= alt_m:
             return Reply(Result.DENIED, "Takeoff denied: already above the takeoff altitude")
         self._takeoff_alt = alt_m
         if state is None:
@@ -218,10 +218,10 @@ class Commander:
         if state is None:
             return
         if self.home is None:
-            self.set_home(state.pos)
+            self.set_home(state.pos_enu_m)
         if not self.armed:
             return
-        alt = state.pos[2] - self.ground_z
+        alt = state.pos_enu_m[2] - self.ground_z
         if self.flying:
             if self.behaviour is not None:
                 status = self.behaviour.update(t, state)
@@ -251,8 +251,8 @@ class Commander:
 
     def _detect_touchdown(self, t: float, state: VehicleState, alt: float, dt: float) -> None:
         ref = self.behaviour.reference(t) if self.behaviour is not None else None
-        pressing = ref is not None and ref.pos[2] - self.ground_z < PRESSING_M
-        if alt < LANDED_ALT_M and abs(state.vel[2]) < LANDED_VZ_M_S and pressing and \
+        pressing = ref is not None and ref.pos_enu_m[2] - self.ground_z < PRESSING_M
+        if alt < LANDED_ALT_M and abs(state.vel_enu_m_s[2]) < LANDED_VZ_M_S and pressing and \
                 (self.took_off or self.mode in (Mode.LAND, Mode.RTL)):
             self._landed_timer += dt
             if self._landed_timer >= LANDED_FOR_S:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 from quadcommon.airframe import Airframe
 from quadcommon.geodesy import Home
@@ -14,7 +13,8 @@ from flightstack.battery import Battery
 from flightstack.commander import Commander, Readiness, WallFacts
 from flightstack.control.cascade import Cascade, Measurement, Reference
 from flightstack.control.gains import CascadeGains
-from flightstack.estimator import TruthEstimator, TruthSample, VehicleState, finite_sample
+from flightstack.estimator import TruthEstimator, finite_sample
+from flightstack.inputs import GpsFix, TruthSample, VehicleState
 from flightstack.events import Event, Severity
 from flightstack.params import ParamRegistry, cascade_gains, cascade_kind
 from flightstack.scheduler import Scheduler
@@ -23,19 +23,6 @@ NAV_HZ = 50.0                    # commander and navigator
 BATTERY_HZ = 50.0
 BATTERY_LOW = 0.25
 BATTERY_CRITICAL = 0.10
-
-
-class GpsFix(NamedTuple):
-    """From HIL_GPS (MAVLink units converted to SI at the edge)."""
-    time_us: int
-    fix_type: int
-    lat_deg: float
-    lon_deg: float
-    alt_m: float                     # AMSL
-    vel_ned_m_s: tuple[float, float, float]
-    eph_m: float
-    epv_m: float
-    satellites: int
 
 
 @dataclass
@@ -83,7 +70,7 @@ class FlightCore:
         self.estimator.update(s)
 
     def on_gps(self, fix: GpsFix) -> None:
-        if not all(math.isfinite(v) for v in (fix.lat_deg, fix.lon_deg, fix.alt_m)):
+        if not all(math.isfinite(v) for v in (fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
             self.rejected_inputs += 1
             return
         self.gps = fix
@@ -127,7 +114,7 @@ class FlightCore:
         controls = [0.0, 0.0, 0.0, 0.0]
         if cmd.armed and state is not None:
             if cmd.flying:
-                meas = Measurement(state.pos, state.vel, state.att, state.rates)
+                meas = Measurement(state.pos_enu_m, state.vel_enu_m_s, state.att_rad, state.rates_flu_rad_s)
                 if self._reset_pending:
                     idle = self.params.get("MOT_IDLE") * self.airframe.thrust_max_n
                     self.cascade.reset(meas, thrust_n=idle)

@@ -6,32 +6,10 @@ is in the controller's frames (ENU/FLU) via quadcommon.frames.
 """
 from __future__ import annotations
 
-import math
 import random
-from typing import NamedTuple
 
 from quadcommon.frames import ned_to_enu, quat_ned_frd_to_enu_flu, quat_to_euler, rates_frd_to_flu
-
-Vec3 = tuple[float, float, float]
-
-
-class TruthSample(NamedTuple):
-    """Ground truth from HIL_STATE_QUATERNION + LOCAL_POSITION_NED (MAVLink frames)."""
-    time_us: int
-    quat_ned_frd: tuple[float, float, float, float]
-    rates_frd_rad_s: Vec3
-    pos_ned_m: Vec3
-    vel_ned_m_s: Vec3
-
-
-class VehicleState(NamedTuple):
-    """The estimate the controllers use: world ENU, body FLU, ZYX Euler angles."""
-    time_us: int
-    pos: Vec3            # m
-    vel: Vec3            # m/s
-    quat: tuple[float, float, float, float]
-    att: Vec3            # roll, pitch, yaw rad
-    rates: Vec3          # rad/s body FLU
+from flightstack.inputs import TruthSample, VehicleState, finite
 
 
 class TruthEstimator:
@@ -65,5 +43,4 @@ class TruthEstimator:
 
 
 def finite_sample(s: TruthSample) -> bool:
-    return math.isfinite(sum(s.quat_ned_frd) + sum(s.rates_frd_rad_s) + sum(s.pos_ned_m)
-                         + sum(s.vel_ned_m_s))
+    return finite((*s.quat_ned_frd, *s.rates_frd_rad_s, *s.pos_ned_m, *s.vel_ned_m_s))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from flightstack.control.cascade import Reference
-from flightstack.estimator import VehicleState
+from flightstack.inputs import VehicleState
 from flightstack.params import ParamRegistry
 from flightstack.trajectory import Hold, Leg, leg_speed
 
@@ -33,7 +33,7 @@ class Behaviour:
 
 def stopping_point(state: VehicleState, a_max: float) -> Vec3:
     """Where the vehicle stops if it brakes now at a_max (m/s^2)."""
-    p, v = state.pos, state.vel
+    p, v = state.pos_enu_m, state.vel_enu_m_s
     k = 1.0 / (2.0 * a_max)
     return (p[0] + v[0] * abs(v[0]) * k, p[1] + v[1] * abs(v[1]) * k, p[2] + v[2] * abs(v[2]) * k)
 
@@ -44,13 +44,13 @@ class HoldBehaviour(Behaviour):
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, target: Vec3 | None = None,
                  yaw: float | None = None):
-        self.yaw = state.att[2] if yaw is None else yaw
+        self.yaw = state.att_rad[2] if yaw is None else yaw
         if target is None:
             self.traj = Hold(stopping_point(state, p.get("MPC_ACC_HOR")))
         else:
-            v = leg_speed(state.pos, target, p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"),
+            v = leg_speed(state.pos_enu_m, target, p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"),
                           p.get("MPC_Z_VEL_MAX_DN"))
-            self.traj = Leg(state.pos, target, t, v, p.get("MPC_ACC_HOR"))
+            self.traj = Leg(state.pos_enu_m, target, t, v, p.get("MPC_ACC_HOR"))
 
     @property
     def target(self) -> Vec3:
@@ -63,13 +63,13 @@ class TakeoffBehaviour(Behaviour):
     wants_flight = True
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, ground_z: float, alt_m: float):
-        x, y, z = state.pos
-        self.yaw = state.att[2]
+        x, y, z = state.pos_enu_m
+        self.yaw = state.att_rad[2]
         self.target = (x, y, ground_z + alt_m)
         self.traj = Leg((x, y, z), self.target, t, p.get("MPC_TKO_SPEED"), p.get("MPC_ACC_VERT"))
 
     def update(self, t: float, state: VehicleState) -> str | None:
-        if self.traj.done(t) and abs(state.pos[2] - self.target[2]) < 0.15:
+        if self.traj.done(t) and abs(state.pos_enu_m[2] - self.target[2]) < 0.15:
             return "done"
         return None
 
@@ -82,8 +82,8 @@ class LandBehaviour(Behaviour):
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, ground_z: float,
                  at: Vec3 | None = None):
-        x, y, z = state.pos if at is None else (at[0], at[1], state.pos[2])
-        self.yaw = state.att[2]
+        x, y, z = state.pos_enu_m if at is None else (at[0], at[1], state.pos_enu_m[2])
+        self.yaw = state.att_rad[2]
         slow_z = ground_z + p.get("MPC_LAND_ALT1")
         below = ground_z - 1.0
         a = p.get("MPC_ACC_VERT")
@@ -109,8 +109,8 @@ class RtlBehaviour(Behaviour):
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, home: Vec3):
         self.p = p
         self.home = home
-        self.yaw = state.att[2]
-        x, y, z = state.pos
+        self.yaw = state.att_rad[2]
+        x, y, z = state.pos_enu_m
         ret_z = max(z, home[2] + p.get("RTL_RETURN_ALT"))
         self.phase = "climb"
         self.land: LandBehaviour | None = None
@@ -145,5 +145,5 @@ class GroundIdle(Behaviour):
     name = "idle"
 
     def __init__(self, state: VehicleState):
-        self.yaw = state.att[2]
-        self.traj = Hold(state.pos)
+        self.yaw = state.att_rad[2]
+        self.traj = Hold(state.pos_enu_m)

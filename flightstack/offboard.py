@@ -20,11 +20,11 @@ Vec3 = tuple[float, float, float]
 @dataclass(frozen=True)
 class Setpoint:
     """World ENU, after the edge converted it from NED. None: the field was masked out."""
-    pos: Vec3 | None
-    vel: Vec3 | None
-    acc: Vec3 | None
-    yaw: float | None          # ENU rad
-    yaw_rate: float | None     # rad/s, ENU (counter-clockwise)
+    pos_enu_m: Vec3 | None
+    vel_enu_m_s: Vec3 | None
+    acc_enu_m_s2: Vec3 | None
+    yaw_rad: float | None          # ENU
+    yaw_rate_rad_s: float | None   # ENU (counter-clockwise)
 
 
 class OffboardStore(ModeProvider):
@@ -59,33 +59,33 @@ class OffboardBehaviour(Behaviour):
 
     def __init__(self, store: OffboardStore, t: float, state):
         self.store = store
-        self.yaw = state.att[2]
-        self.anchor = state.pos            # where velocity-only control integrates from
+        self.yaw = state.att_rad[2]
+        self.anchor = state.pos_enu_m            # where velocity-only control integrates from
         self.anchor_t = t
-        self._last = state.pos             # the reference last handed out
+        self._last = state.pos_enu_m             # the reference last handed out
         self._seen = store.count
         sp = store.setpoint
         self.wants_flight = sp is not None and (
-            (sp.pos is not None and sp.pos[2] > state.pos[2] + 0.2) or (sp.vel is not None and sp.vel[2] > 0.05))
+            (sp.pos_enu_m is not None and sp.pos_enu_m[2] > state.pos_enu_m[2] + 0.2) or (sp.vel_enu_m_s is not None and sp.vel_enu_m_s[2] > 0.05))
 
     def reference(self, t: float) -> Reference:
         st = self.store
         sp = st.setpoint
         if sp is None:
-            return Reference(self.anchor, yaw=self.yaw)
+            return Reference(self.anchor, yaw_rad=self.yaw)
         if st.count != self._seen:         # a new setpoint: velocity-only control starts here
             self._seen = st.count
             self.anchor = self._last
             self.anchor_t = t
-        v = sp.vel or (0.0, 0.0, 0.0)
-        a = sp.acc or (0.0, 0.0, 0.0)
-        if sp.pos is not None:
+        v = sp.vel_enu_m_s or (0.0, 0.0, 0.0)
+        a = sp.acc_enu_m_s2 or (0.0, 0.0, 0.0)
+        if sp.pos_enu_m is not None:
             dt = max(0.0, min(t - st.sim_t, 1.0))
-            p = (sp.pos[0] + v[0] * dt, sp.pos[1] + v[1] * dt, sp.pos[2] + v[2] * dt)
+            p = (sp.pos_enu_m[0] + v[0] * dt, sp.pos_enu_m[1] + v[1] * dt, sp.pos_enu_m[2] + v[2] * dt)
         else:
             dt = t - self.anchor_t
             p = (self.anchor[0] + v[0] * dt, self.anchor[1] + v[1] * dt, self.anchor[2] + v[2] * dt)
-        if sp.yaw is not None:
-            self.yaw = sp.yaw
+        if sp.yaw_rad is not None:
+            self.yaw = sp.yaw_rad
         self._last = p
-        return Reference(p, v, a, self.yaw, sp.yaw_rate or 0.0)
+        return Reference(p, v, a, self.yaw, sp.yaw_rate_rad_s or 0.0)

@@ -177,12 +177,12 @@ def test_cascade_at_hover_commands_hover_thrust(kind):
 def test_live_gain_change_has_no_bump():
     c = Cascade(IRIS, load_preset("iris"), "smc-aladrc", 500.0)
     m = Measurement((0.1, -0.2, 2.0), (0.05, 0.0, 0.0), (0.01, 0.0, 0.3), (0.0, 0.0, 0.0))
-    ref = Reference((0.0, 0.0, 2.0), yaw=0.3)
+    ref = Reference((0.0, 0.0, 2.0), yaw_rad=0.3)
     c.reset(m)
     for _ in range(100):
         before = c.update(m, ref)
-    z = [ch.leso.z3 for ch in c.pos + c.att]
+    z = [ch.leso.z3 for ch in c.pos_channels + c.att_channels]
     c.set_gains(c.gains.with_channel("x", w0=25.0).with_channel("roll", kp=150.0, kd=24.0))
-    assert [ch.leso.z3 for ch in c.pos + c.att] == z
+    assert [ch.leso.z3 for ch in c.pos_channels + c.att_channels] == z
     after = c.update(m, ref)
     assert max(abs(a - b) for a, b in zip(after, before)) < 0.05

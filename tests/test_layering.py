@@ -31,7 +31,7 @@ def test_packages_do_not_import_each_other(pkg, forbidden):
 
 
 PURE = ["flightstack/control", "flightstack/mission", "flightstack/commander.py", "flightstack/navigator.py",
-        "flightstack/core.py", "flightstack/params.py", "flightstack/offboard.py", "flightstack/estimator.py",
+        "flightstack/core.py", "flightstack/params.py", "flightstack/offboard.py", "flightstack/estimator.py", "flightstack/inputs.py",
         "sitl/dynamics.py", "sitl/motors.py", "sitl/plant.py", "sitl/sensors.py",
         "sitl/disturbances.py", "quadcommon"]
 

@@ -78,7 +78,7 @@ def test_spiral_is_eq37_sampled_every_half_second():
     assert len(points) == 41
     for k, it in enumerate(points):
         t = 0.5 * k
-        e, n, u = cases.spiral(t).pos                    # ENU, the closed loop's own eq. 37
+        e, n, u = cases.spiral(t).pos_enu_m                    # ENU, the closed loop's own eq. 37
         assert (it.command, it.frame, it.param4) == (NAV_WAYPOINT, FRAME_LOCAL_NED, 30.0)
         # local NED: x = north, y = east, z = -up (rounded to 0.1 mm in the file)
         assert it.x == pytest.approx(n, abs=5e-5) and it.y == pytest.approx(e, abs=5e-5)
@@ -165,7 +165,7 @@ def test_the_generator_reproduces_the_committed_paper_missions():
     for name, text in files.items():
         assert (MISSIONS / name).read_text(encoding="utf-8") == text, f"{name} is stale: run {spec.origin}"
     for t in (0.0, 3.3, 20.0):
-        assert gen.spiral_pos(t) == pytest.approx(cases.spiral(t).pos, abs=1e-12)
+        assert gen.spiral_pos(t) == pytest.approx(cases.spiral(t).pos_enu_m, abs=1e-12)
     assert gen.STEP_LEVELS_M == tuple(cases.step_level(t + 0.1) for t in cases.STEP_TIMES_S)
     assert gen.STEP_DISTURBANCE_T_S == cases.DISTURBANCE_T_S
 

@@ -10,7 +10,7 @@ from closedloop.vehicle import InProcessMission, InProcessVehicle
 from flightstack.commander import WallFacts
 from flightstack.events import Result
 from flightstack.modes import Mode
-from flightstack.estimator import TruthSample
+from flightstack.inputs import TruthSample
 from flightstack.offboard import OffboardStore, Setpoint
 from quadcommon import mission as mi
 from quadcommon.frames import enu_to_ned
@@ -156,14 +156,14 @@ def test_timed_spline_spiral_tracks_within_5_mm():
     v.run_for(0.5)
     items = [mi.MissionItem(mi.NAV_TAKEOFF, mi.FRAME_LOCAL_NED, z=-1.8)]
     for k in range(41):
-        n, e, d = enu_to_ned(spiral(0.5 * k).pos)
+        n, e, d = enu_to_ned(spiral(0.5 * k).pos_enu_m)
         items.append(mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0.5, 0.0, 0.0, 30.0, n, e, d))
     m = InProcessMission(v, items, 2)
     assert m.start().ok
     v.run_for(30.0, until=lambda v: m.behaviour_obj is not None and m.behaviour_obj.phase == "timed")
     t0 = m.behaviour_obj.t0
     v.run_for(t0 + 3.0 - v.t)
-    err = watch(v, 16.0, lambda v: np.subtract(v.pos, spiral(v.t - t0).pos))
+    err = watch(v, 16.0, lambda v: np.subtract(v.pos, spiral(v.t - t0).pos_enu_m))
     rmse = math.sqrt((err ** 2).sum(axis=1).mean())
     assert rmse < 0.005, rmse
 

@@ -30,18 +30,18 @@ CASCADES = ("smc-aladrc", "ladrc", "pid")
 
 
 class Measurement(NamedTuple):
-    pos: tuple[float, float, float]      # ENU m
-    vel: tuple[float, float, float]      # ENU m/s
-    att: tuple[float, float, float]      # roll, pitch, yaw rad (ZYX, ENU/FLU)
-    rates: tuple[float, float, float]    # body FLU rad/s
+    pos_enu_m: tuple[float, float, float]
+    vel_enu_m_s: tuple[float, float, float]
+    att_rad: tuple[float, float, float]          # roll, pitch, yaw (ZYX, ENU/FLU)
+    rates_flu_rad_s: tuple[float, float, float]
 
 
 class Reference(NamedTuple):
-    pos: tuple[float, float, float]                  # ENU m
-    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    acc: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0                                 # rad, ENU (from east, counter-clockwise)
-    yaw_rate: float = 0.0
+    pos_enu_m: tuple[float, float, float]
+    vel_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    acc_enu_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0                         # ENU (from east, counter-clockwise)
+    yaw_rate_rad_s: float = 0.0
 
 
 class Snapshot(NamedTuple):
@@ -88,16 +88,16 @@ class Cascade:
         self.roll_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
         if kind == "pid":
-            self.pos = [PidChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
-            self.att = [PidChannel(gains.channel(c), dt, wrap=(c == "yaw"))
+            self.pos_channels = [PidChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
+            self.att_channels = [PidChannel(gains.channel(c), dt, wrap=(c == "yaw"))
                         for c in ("roll", "pitch", "yaw")]
         else:
             if kind == "smc-aladrc":
-                self.pos = [SmcAladrcChannel(gains.channel(c), gains.smc[c], gains.adaptive, dt)
+                self.pos_channels = [SmcAladrcChannel(gains.channel(c), gains.smc[c], gains.adaptive, dt)
                             for c in ("x", "y", "z")]
             else:
-                self.pos = [LadrcChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
-            self.att = [LadrcChannel(gains.channel(c), dt, wrap=(c == "yaw"))
+                self.pos_channels = [LadrcChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
+            self.att_channels = [LadrcChannel(gains.channel(c), dt, wrap=(c == "yaw"))
                         for c in ("roll", "pitch", "yaw")]
         self.u_pos = [0.0, 0.0, 0.0]      # realised accelerations over the last interval
         self.u_att = [0.0, 0.0, 0.0]
@@ -112,13 +112,13 @@ class Cascade:
         and adapted-gain states are kept."""
         self.gains = gains
         dt = self.dt
-        for ch, name in zip(self.pos, ("x", "y", "z")):
+        for ch, name in zip(self.pos_channels, ("x", "y", "z")):
             g = gains.channel(name)
             if isinstance(ch, SmcAladrcChannel):
                 ch.configure_all(g, gains.smc[name], gains.adaptive, dt)
             else:
                 ch.configure(g, dt)
-        for ch, name in zip(self.att, ("roll", "pitch", "yaw")):
+        for ch, name in zip(self.att_channels, ("roll", "pitch", "yaw")):
             ch.configure(gains.channel(name), dt)
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
         self.roll_rate_ff.configure(gains.att_ff_tau_s, dt)
@@ -128,12 +128,12 @@ class Cascade:
     def reset(self, m: Measurement, thrust_n: float | None = None) -> None:
         """Bumpless start at the measured state. `thrust_n` is the per-motor thrust the motors
         are at now (default: hover)."""
-        for i, ch in enumerate(self.pos):
-            ch.reset(m.pos[i], m.vel[i])
-        for i, ch in enumerate(self.att):
-            ch.reset(m.att[i], 0.0)
-        self.roll_rate_ff.reset(m.att[0])
-        self.pitch_rate_ff.reset(m.att[1])
+        for i, ch in enumerate(self.pos_channels):
+            ch.reset(m.pos_enu_m[i], m.vel_enu_m_s[i])
+        for i, ch in enumerate(self.att_channels):
+            ch.reset(m.att_rad[i], 0.0)
+        self.roll_rate_ff.reset(m.att_rad[0])
+        self.pitch_rate_ff.reset(m.att_rad[1])
         t0 = self.airframe.hover_thrust_n if thrust_n is None else thrust_n
         self.actuators.reset([t0] * 4)
         self.thrust_cmd_n = [t0] * 4
@@ -146,16 +146,16 @@ class Cascade:
         mode returns the six virtual accelerations instead."""
         pid = self.kind == "pid"
         # LADRC channels take the input realised over the last interval; PID the measured rate.
-        aux = m.vel if pid else self.u_pos
+        aux = m.vel_enu_m_s if pid else self.u_pos
         sat = self.saturated
-        px, py, pz = self.pos
+        px, py, pz = self.pos_channels
         px.frozen = py.frozen = pz.frozen = sat
-        rp, rv, ra = ref.pos, ref.vel, ref.acc
-        mp = m.pos
+        rp, rv, ra = ref.pos_enu_m, ref.vel_enu_m_s, ref.acc_enu_m_s2
+        mp = m.pos_enu_m
         ax = px.update(mp[0], aux[0], rp[0], rv[0], ra[0])
         ay = py.update(mp[1], aux[1], rp[1], rv[1], ra[1])
         az = pz.update(mp[2], aux[2], rp[2], rv[2], ra[2])
-        roll, pitch, yaw = m.att
+        roll, pitch, yaw = m.att_rad
         sr, crl = math.sin(roll), math.cos(roll)
         sp, cpt = math.sin(pitch), math.cos(pitch)
         sy, cyw = math.sin(yaw), math.cos(yaw)
@@ -164,18 +164,18 @@ class Cascade:
             f_n = 0.0
         else:
             roll_d, pitch_d, f_n = self.attref.update(ax, ay, az, crl * cpt, cyw, sy)
-        self.target_att = (roll_d, pitch_d, ref.yaw)
+        self.target_att = (roll_d, pitch_d, ref.yaw_rad)
         rr = self.roll_rate_ff.update(roll_d)
         pr = self.pitch_rate_ff.update(pitch_d)
-        cr, cp, cy = self.att
+        cr, cp, cy = self.att_channels
         if pid:
-            aux = m.rates
+            aux = m.rates_flu_rad_s
             cr.frozen = cp.frozen = cy.frozen = sat
         else:
             aux = self.u_att
         u_r = cr.update(roll, aux[0], roll_d, rr)
         u_p = cp.update(pitch, aux[1], pitch_d, pr)
-        u_y = cy.update(yaw, aux[2], ref.yaw, ref.yaw_rate)
+        u_y = cy.update(yaw, aux[2], ref.yaw_rad, ref.yaw_rate_rad_s)
         jx, jy, jz = self.inertia
         if self.literal:
             return self._finish_literal(ax, ay, az, u_r, u_p, u_y, crl * cpt)
@@ -208,7 +208,7 @@ class Cascade:
         return self.virtual
 
     def snapshot(self, ref: Reference | None = None) -> Snapshot:
-        pos, att = self.pos, self.att
+        pos, att = self.pos_channels, self.att_channels
         z3 = tuple(getattr(ch, "leso", None).z3 if hasattr(ch, "leso") else 0.0 for ch in pos + att)
         tds = [ch.td for ch in pos]
         kp = tuple(ch.adapt.kp if isinstance(ch, SmcAladrcChannel) else ch.kp for ch in pos)

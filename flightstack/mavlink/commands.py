@@ -128,7 +128,7 @@ class CommandHandler:
             if c.frame in RELATIVE_FRAMES:
                 alt = alt + self.gcs.home_amsl()
         else:
-            alt = self.core.geo_home.alt_m + st.pos[2]
+            alt = self.core.geo_home.alt_m + st.pos_enu_m[2]
         target = self.gcs.local_enu(p[4], p[5], alt)
         yaw = None
         if given(p[3]):
@@ -141,7 +141,7 @@ class CommandHandler:
         if st is None:
             return Reply(Result.TEMPORARILY_REJECTED, "Set home: no state estimate")
         if given(c.params[0]) and round(c.params[0]) == 1:
-            self.core.commander.set_home(st.pos)
+            self.core.commander.set_home(st.pos_enu_m)
             return ACCEPTED
         p = c.params
         if not (given(p[4]) and given(p[5]) and given(p[6])):

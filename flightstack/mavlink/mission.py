@@ -83,7 +83,7 @@ class MissionManager:
 
     def behaviour(self, t: float, state) -> MissionBehaviour:
         core = self.core
-        home = core.commander.home or state.pos
+        home = core.commander.home or state.pos_enu_m
         targets = to_targets(self.items, core.geo_home, home)
         if self.current >= len(self.items):
             self.current = 0

@@ -3,8 +3,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from flightstack.core import GpsFix
-from flightstack.estimator import TruthSample
+from flightstack.inputs import GpsFix, TruthSample
 from flightstack.mavlink.codec import Codec, mavlink
 
 HIL_SENSOR_ID = mavlink.MAVLINK_MSG_ID_HIL_SENSOR

@@ -95,23 +95,23 @@ class Telemetry:
     # -- state ---------------------------------------------------------------------------
     def _ned(self):
         st = self.core.state
-        return enu_to_ned(st.pos), enu_to_ned(st.vel)
+        return enu_to_ned(st.pos_enu_m), enu_to_ned(st.vel_enu_m_s)
 
     def _attitude(self):
         st = self.core.state
         if st is None:
             return []
-        q = quat_enu_flu_to_ned_frd(st.quat)
+        q = quat_enu_flu_to_ned_frd(st.quat_enu_flu)
         r, p, y = quat_to_euler(q)
-        w = flu_to_frd(st.rates)
+        w = flu_to_frd(st.rates_flu_rad_s)
         return [mavlink.MAVLink_attitude_message(self.time_boot_ms, r, p, y, w[0], w[1], w[2])]
 
     def _attitude_quaternion(self):
         st = self.core.state
         if st is None:
             return []
-        q = quat_enu_flu_to_ned_frd(st.quat)
-        w = flu_to_frd(st.rates)
+        q = quat_enu_flu_to_ned_frd(st.quat_enu_flu)
+        w = flu_to_frd(st.rates_flu_rad_s)
         return [mavlink.MAVLink_attitude_quaternion_message(self.time_boot_ms, q[0], q[1], q[2], q[3],
                                                             w[0], w[1], w[2], [0.0] * 4)]
 
@@ -131,8 +131,8 @@ class Telemetry:
             return []
         (lat, lon, alt), v = self.global_position()
         home = self.core.commander.home
-        rel = st.pos[2] - (home[2] if home else 0.0)
-        yaw_ned = quat_to_euler(quat_enu_flu_to_ned_frd(st.quat))[2]
+        rel = st.pos_enu_m[2] - (home[2] if home else 0.0)
+        yaw_ned = quat_to_euler(quat_enu_flu_to_ned_frd(st.quat_enu_flu))[2]
         return [mavlink.MAVLink_global_position_int_message(
             self.time_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             int(round(rel * 1000)), int(round(v[0] * 100)), int(round(v[1] * 100)), int(round(v[2] * 100)),
@@ -146,7 +146,7 @@ class Telemetry:
         cog = _cdeg(math.atan2(ve, vn)) if math.hypot(vn, ve) > 0.2 else 65535
         return [mavlink.MAVLink_gps_raw_int_message(
             g.time_us, g.fix_type, int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
-            int(round(g.alt_m * 1000)), int(round(g.eph_m * 100)), int(round(g.epv_m * 100)),
+            int(round(g.alt_amsl_m * 1000)), int(round(g.eph_m * 100)), int(round(g.epv_m * 100)),
             int(round(math.hypot(vn, ve) * 100)), cog, g.satellites)]
 
     def _vfr_hud(self):
@@ -155,7 +155,7 @@ class Telemetry:
             return []
         (lat, lon, alt), v = self.global_position()
         speed = math.hypot(v[0], v[1])
-        yaw_ned = quat_to_euler(quat_enu_flu_to_ned_frd(st.quat))[2]
+        yaw_ned = quat_to_euler(quat_enu_flu_to_ned_frd(st.quat_enu_flu))[2]
         throttle = int(round(100.0 * sum(self.core.output.controls) / 4.0))
         return [mavlink.MAVLink_vfr_hud_message(speed, speed, int(round(math.degrees(yaw_ned))) % 360,
                                                 throttle, alt, -v[2])]
@@ -218,12 +218,12 @@ class Telemetry:
         ref = self.core.reference
         if ref is None:
             return []
-        p, v, a = enu_to_ned(ref.pos), enu_to_ned(ref.vel), enu_to_ned(ref.acc)
-        yaw = math.pi / 2.0 - ref.yaw
+        p, v, a = enu_to_ned(ref.pos_enu_m), enu_to_ned(ref.vel_enu_m_s), enu_to_ned(ref.acc_enu_m_s2)
+        yaw = math.pi / 2.0 - ref.yaw_rad
         yaw = (yaw + math.pi) % (2.0 * math.pi) - math.pi
         return [mavlink.MAVLink_position_target_local_ned_message(
             self.time_boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0, p[0], p[1], p[2], v[0], v[1], v[2],
-            a[0], a[1], a[2], yaw, -ref.yaw_rate)]
+            a[0], a[1], a[2], yaw, -ref.yaw_rate_rad_s)]
 
     def _servo_output_raw(self):
         out = self.core.output

@@ -22,7 +22,7 @@ from quadcommon.frames import ned_to_enu, yaw_ned_to_enu
 from quadcommon.geodesy import Home
 from quadcommon import mission as mi
 from flightstack.control.cascade import Reference
-from flightstack.estimator import VehicleState
+from flightstack.inputs import VehicleState
 from flightstack.mission.spline import TimedSpline
 from flightstack.navigator import Behaviour, LandBehaviour, RtlBehaviour, TakeoffBehaviour
 from flightstack.params import ParamRegistry
@@ -36,10 +36,10 @@ SETTLE_RADIUS_M = 0.1        # the first timed item counts as reached within thi
 class Target:
     seq: int
     command: int
-    pos: Vec3 | None            # ENU m; None: where the vehicle is (land here)
+    pos_enu_m: Vec3 | None      # None: where the vehicle is (land here)
     hold_s: float
     accept_m: float
-    yaw: float | None           # ENU rad
+    yaw_rad: float | None       # ENU
     speed: float | None = None  # DO_CHANGE_SPEED
 
 
@@ -85,20 +85,20 @@ class MissionBehaviour(Behaviour):
         self.trajectory = trajectory
         self.ground_z = ground_z
         self.home = home
-        self.yaw = state.att[2]
+        self.yaw = state.att_rad[2]
         self.cruise = p.get("MPC_XY_CRUISE")
         self.reached: list[int] = []
         self.complete = False
         self.current = start_seq
         self.inner: Behaviour | None = None    # takeoff / land / return, when one is running
-        self.traj = Hold(state.pos)
+        self.traj = Hold(state.pos_enu_m)
         self.phase = "next"
         self.hold_until = 0.0
         self.timed = None                      # (first index, last index) of the timed run
         self.spline: TimedSpline | None = None
         self.times: list[float] = []
         self.t0 = None
-        self.on_ground = state.pos[2] - ground_z < 0.3
+        self.on_ground = state.pos_enu_m[2] - ground_z < 0.3
         self._last_ref: Vec3 | None = None
         if trajectory in (1, 2):
             self.timed = self._timed_run(start_seq)
@@ -114,7 +114,7 @@ class MissionBehaviour(Behaviour):
                                                                      mi.DO_CHANGE_SPEED):
             j += 1
         run = [k for k in range(i, j) if self.targets[k].command != mi.DO_CHANGE_SPEED
-               and self.targets[k].pos is not None]
+               and self.targets[k].pos_enu_m is not None]
         return (run[0], run[-1], run) if run else None
 
     def _mark(self, seq: int) -> None:
@@ -134,16 +134,16 @@ class MissionBehaviour(Behaviour):
             self.phase = "done"
             return
         tg = self.targets[seq]
-        if tg.yaw is not None:
-            self.yaw = tg.yaw
+        if tg.yaw_rad is not None:
+            self.yaw = tg.yaw_rad
         here = self._ref_pos(t, state)
         if tg.command == mi.NAV_TAKEOFF:
-            alt = (tg.pos[2] if tg.pos is not None else self.ground_z + self.p.get("MIS_TAKEOFF_ALT")) - self.ground_z
+            alt = (tg.pos_enu_m[2] if tg.pos_enu_m is not None else self.ground_z + self.p.get("MIS_TAKEOFF_ALT")) - self.ground_z
             self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, max(alt, 0.5))
             self.phase = "takeoff"
         elif tg.command == mi.NAV_LAND:
-            if tg.pos is not None and math.hypot(tg.pos[0] - here[0], tg.pos[1] - here[1]) > 0.5:
-                self._leg(t, here, (tg.pos[0], tg.pos[1], here[2]))
+            if tg.pos_enu_m is not None and math.hypot(tg.pos_enu_m[0] - here[0], tg.pos_enu_m[1] - here[1]) > 0.5:
+                self._leg(t, here, (tg.pos_enu_m[0], tg.pos_enu_m[1], here[2]))
                 self.phase = "to-land"
             else:
                 self.inner = LandBehaviour(t, state, self.p, self.ground_z)
@@ -154,22 +154,22 @@ class MissionBehaviour(Behaviour):
         elif self.timed is not None and seq == self.timed[0]:
             self._fly_to_first_timed(t, state, here, tg)
         else:
-            if self.on_ground and tg.pos is not None:
+            if self.on_ground and tg.pos_enu_m is not None:
                 # PX4 inserts a takeoff when a mission starts on the ground without one
-                alt = max(tg.pos[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
+                alt = max(tg.pos_enu_m[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
                 self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
                 self.phase = "auto-takeoff"
                 return
-            self._leg(t, here, tg.pos if tg.pos is not None else here)
+            self._leg(t, here, tg.pos_enu_m if tg.pos_enu_m is not None else here)
             self.phase = "leg"
 
     def _fly_to_first_timed(self, t, state, here, tg) -> None:
         if self.on_ground:
-            alt = max(tg.pos[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
+            alt = max(tg.pos_enu_m[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
             self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
             self.phase = "auto-takeoff"
             return
-        self._leg(t, here, tg.pos)
+        self._leg(t, here, tg.pos_enu_m)
         self.phase = "to-timed"
 
     def _leg(self, t: float, a: Vec3, b: Vec3) -> None:
@@ -179,7 +179,7 @@ class MissionBehaviour(Behaviour):
     def _ref_pos(self, t: float, state: VehicleState) -> Vec3:
         """Where the next leg starts: the reference last handed out, so the reference stays
         continuous from one item to the next (the vehicle's position before any was)."""
-        return self._last_ref if self._last_ref is not None else state.pos
+        return self._last_ref if self._last_ref is not None else state.pos_enu_m
 
     def _start_timed(self, t: float) -> None:
         first, last, run = self.timed
@@ -189,7 +189,7 @@ class MissionBehaviour(Behaviour):
         acc = t0
         for k in run:
             times.append(acc)
-            pts.append(self.targets[k].pos)
+            pts.append(self.targets[k].pos_enu_m)
             acc += self.targets[k].hold_s
         self.times = times
         self.run = run
@@ -202,7 +202,7 @@ class MissionBehaviour(Behaviour):
     # -- the per-tick reference and the periodic update ----------------------------------
     def reference(self, t: float) -> Reference:
         ref = self._reference(t)
-        self._last_ref = ref.pos
+        self._last_ref = ref.pos_enu_m
         return ref
 
     def _reference(self, t: float) -> Reference:
@@ -213,7 +213,7 @@ class MissionBehaviour(Behaviour):
                 p, v, a = self.spline.sample(t)
                 return Reference(p, v, a, self.yaw, 0.0)
             k = self._timed_index(t)
-            return Reference(self.targets[self.run[k]].pos, yaw=self.yaw)
+            return Reference(self.targets[self.run[k]].pos_enu_m, yaw_rad=self.yaw)
         s = self.traj.sample(t)
         return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
 
@@ -240,11 +240,11 @@ class MissionBehaviour(Behaviour):
         tg = self.targets[self.current]
         if self.phase == "leg":
             radius = tg.accept_m if tg.accept_m > 0.0 else self.p.get("NAV_ACC_RAD")
-            if self.traj.done(t) and _dist(state.pos, tg.pos) <= radius:
+            if self.traj.done(t) and _dist(state.pos_enu_m, tg.pos_enu_m) <= radius:
                 self._mark(self.current)
                 self.phase = "hold"
                 self.hold_until = t + tg.hold_s
-                self.traj = Hold(tg.pos)
+                self.traj = Hold(tg.pos_enu_m)
         elif self.phase == "hold":
             if t >= self.hold_until:
                 self._advance(t, state, self.current + 1)
@@ -253,8 +253,8 @@ class MissionBehaviour(Behaviour):
                 self.inner = LandBehaviour(t, state, self.p, self.ground_z)
                 self.phase = "land"
         elif self.phase == "to-timed":
-            if self.traj.done(t) and _dist(state.pos, tg.pos) <= max(SETTLE_RADIUS_M, tg.accept_m):
-                self.traj = Hold(tg.pos)
+            if self.traj.done(t) and _dist(state.pos_enu_m, tg.pos_enu_m) <= max(SETTLE_RADIUS_M, tg.accept_m):
+                self.traj = Hold(tg.pos_enu_m)
                 self._start_timed(t)
         elif self.phase == "timed":
             if t >= self.t0:
@@ -269,7 +269,7 @@ class MissionBehaviour(Behaviour):
                     self.next_timed += 1
                 if t >= self.t_end:
                     last = self.run[-1]
-                    self.traj = Hold(self.targets[last].pos)
+                    self.traj = Hold(self.targets[last].pos_enu_m)
                     self._advance(t, state, last + 1)
         return None
 
