@@ -20,7 +20,7 @@ import numpy as np
 
 from quadcommon.airframe import Airframe, load_airframe
 from quadcommon.frames import quat_to_euler
-from flightstack.control.cascade import Cascade, Measurement, Reference, check_cascade
+from flightstack.control.cascade import Cascade, LiteralCascade, Measurement, Reference, check_cascade
 from flightstack.control.gains import CascadeGains, load_preset
 from sitl import disturbances
 from sitl.plant import LiteralPlant, Plant, Status
@@ -28,7 +28,6 @@ from closedloop.cases import CASES
 
 MODES = ("physical", "paper-literal")
 DIVERGED_ERROR_M = 20.0
-_ZERO6 = (0.0,) * 6
 
 
 @dataclass
@@ -102,14 +101,14 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
         raise ValueError(f"physics rate ({physics_hz:g} Hz) must be an integer multiple of the "
                          f"control rate ({control_hz:g} Hz)")
-    ctl = Cascade(af, g, cascade, control_hz, literal=literal)
+    ctl = (LiteralCascade if literal else Cascade)(af, g, cascade, control_hz)
     plant = LiteralPlant(af, dist, physics_hz) if literal else Plant(af, dist, physics_hz, ground=ground)
     if not literal:
         plant.motors.reset(af.hover_thrust_n)   # at rest in the air: motors already at hover
     rng = random.Random(seed)
     noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
 
-    lesos = [c.leso for c in ctl.pos_channels + ctl.att_channels if hasattr(c, "leso")] or None
+    channels = ctl.pos_channels + ctl.att_channels
     n = int(round(duration_s * control_hz))
     dt = 1.0 / control_hz
     rows = []
@@ -140,7 +139,7 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
                 status = plant.status.value
             thrust = plant.motors.mean_n if not literal else ctl.thrust_cmd_n
             append((t, meas.pos_enu_m, meas.vel_enu_m_s, meas.att_rad, ref.pos_enu_m, ref.yaw_rad, ctl.target_att, tuple(thrust),
-                    ctl.saturated, [o.z3 for o in lesos] if lesos else _ZERO6,
+                    ctl.saturated, [ch.snapshot().disturbance for ch in channels],
                     plant.last_disturbance))
             if status != "ok":
                 break

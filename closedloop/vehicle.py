@@ -9,6 +9,7 @@ from quadcommon.airframe import load_airframe
 from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd
 from quadcommon.geodesy import DEFAULT_HOME, Home
 from flightstack.control.gains import load_preset
+from flightstack.commander import WallFacts
 from flightstack.core import FlightCore
 from flightstack.inputs import GpsFix, TruthSample
 from flightstack.params import build_registry
@@ -29,6 +30,7 @@ class InProcessVehicle:
         self.period_us = int(round(1e6 / rate_hz))
         self.time_us = 0
         self.events = []
+        self.wall: WallFacts | None = None     # facts a process edge would measure in wall time
 
     @property
     def t(self) -> float:
@@ -43,7 +45,8 @@ class InProcessVehicle:
             n, e, d = enu_to_ned(s.pos_enu_m)
             lat, lon, alt = self.home.to_global(n, e, d)
             self.core.on_gps(GpsFix(self.time_us, 3, lat, lon, alt, enu_to_ned(s.vel_enu_m_s), 0.3, 0.4, 10))
-        out = self.core.tick(self.time_us)
+        wall = self.wall if self.wall is not None else WallFacts(offboard_fresh=self.core.offboard.fresh)
+        out = self.core.tick(self.time_us, wall)
         cmd = out.controls if out.armed else [0.0] * 4
         for _ in range(self.n_sub):
             self.plant.step(cmd)
@@ -65,32 +68,18 @@ class InProcessVehicle:
 
 
 class InProcessMission:
-    """A mission for the in-process vehicle (what the MAVLink mission manager does over the
-    air: hold items, hand the commander a MissionBehaviour)."""
+    """Fly mission items on the in-process vehicle through the vehicle's own mission store, as
+    an upload over the mission protocol would."""
 
     def __init__(self, vehicle: InProcessVehicle, items, trajectory: int = 0):
-        from flightstack.modes import Mode
         self.v = vehicle
-        self.items = tuple(items)
-        self.current = 0
-        self.behaviour_obj = None
         vehicle.params.set("MIS_TRAJ", trajectory)
-        vehicle.core.commander.providers[Mode.MISSION] = self
+        vehicle.core.mission_commit(items)
 
-    def available(self):
-        return None if self.items else "no mission"
-
-    def behaviour(self, t, state):
-        from flightstack.mission.executor import MissionBehaviour, to_targets
-        core = self.v.core
-        home = core.commander.home or state.pos_enu_m
-        b = MissionBehaviour(t, state, core.params, to_targets(self.items, core.geo_home, home),
-                             self.current, int(core.params.get("MIS_TRAJ")), core.commander.ground_z, home)
-        self.behaviour_obj = b
-        return b
+    @property
+    def behaviour_obj(self):
+        """The executor flying it, once started."""
+        return self.v.core.mission.running
 
     def start(self):
-        from flightstack.modes import Mode
-        c = self.v.core.commander
-        r = c.set_mode(self.v.t, self.v.core.state, Mode.MISSION)
-        return r if not r.ok else c.arm(self.v.t, self.v.core.state, self.v.core.readiness())
+        return self.v.core.mission_start(None)

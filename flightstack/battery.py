@@ -18,11 +18,16 @@ R_INTERNAL_OHM = 0.02
 
 class Battery:
     def __init__(self, capacity_mah: float, cells: int):
-        self.capacity_mah = capacity_mah
-        self.cells = cells
+        self.configure(capacity_mah, cells)
         self.used_mah = 0.0
         self.current_a = 0.0
         self._k = 1.0 / (FIGURE_OF_MERIT * math.sqrt(2.0 * RHO * DISC_AREA_M2) * DRIVE_EFFICIENCY)
+
+    def configure(self, capacity_mah: float, cells: int) -> None:
+        """A new capacity or cell count (BAT_CAPACITY, BAT_N_CELLS), from now on: the charge
+        used so far is kept, so the state of charge follows the new capacity."""
+        self.capacity_mah = capacity_mah
+        self.cells = cells
 
     @property
     def remaining(self) -> float:

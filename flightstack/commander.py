@@ -1,21 +1,24 @@
-"""The commander: arming, modes, landed state, auto-disarm and failsafes, as a pure state machine.
+"""The commander: arming, modes, landed state, auto-disarm, and applying the failsafes' decisions,
+as a pure state machine.
 
-It reads simulated time and the estimate, and two facts measured at the process edge in wall
-time (GCS heartbeat loss, and how long ago arming happened in wall seconds); it never reads a
-clock itself. Its behaviour (navigator.py) gives the reference the cascade tracks.
+It reads simulated time, the estimate and the facts the failsafes need (some measured at the
+process edge in wall time: GCS heartbeat loss, offboard freshness, how long ago arming happened
+in wall seconds); it never reads a clock itself. Its behaviour (navigator.py, and the mode
+providers for MISSION and OFFBOARD) gives the reference the cascade tracks.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Protocol
 
 from flightstack.control.cascade import Reference
-from flightstack.inputs import VehicleState
 from flightstack.events import ACCEPTED, Event, LandedState, Reply, Result, Severity
+from flightstack.failsafe import Facts, Failsafes, Situation
+from flightstack.inputs import VehicleState
 from flightstack.modes import Mode
 from flightstack.navigator import (Behaviour, GroundIdle, HoldBehaviour, LandBehaviour,
-                                   RtlBehaviour, TakeoffBehaviour)
+                                   RtlBehaviour, Status, TakeoffBehaviour)
 from flightstack.params import ParamRegistry
 
 FORCE_MAGIC = 21196
@@ -41,39 +44,39 @@ class WallFacts:
     """Facts measured at the process edge in wall time."""
     gcs_lost: bool = False
     wall_since_arm_s: float = 0.0
+    offboard_fresh: bool = False
 
 
-class ModeProvider:
-    """What MISSION and OFFBOARD need from their owners (mission store, offboard setpoints)."""
+class ModeProvider(Protocol):
+    """What MISSION and OFFBOARD need from their owners (the mission store, the offboard
+    setpoint store)."""
 
     def available(self) -> str | None:
         """None if the mode can be entered now, else why not."""
-        return "not available"
 
-    def behaviour(self, t: float, state: VehicleState) -> Behaviour:
-        raise NotImplementedError
+    def behaviour(self, t: float, state: VehicleState, home_enu: tuple, ground_z: float) -> Behaviour:
+        """What to fly in the mode, starting now (home and ground height in ENU m)."""
 
 
 class Commander:
-    def __init__(self, params: ParamRegistry):
+    def __init__(self, params: ParamRegistry, providers: dict[Mode, ModeProvider] | None = None):
         self.p = params
+        self.providers = dict(providers or {})
+        self.failsafes = Failsafes(params)
         self.armed = False
         self.mode = Mode.HOLD
-        self.landed = LandedState.ON_GROUND
         self.flying = False             # the cascade is running
         self.behaviour: Behaviour | None = None
         self.home: tuple[float, float, float] | None = None   # ENU m
         self.home_version = 0
         self.events: list[Event] = []
-        self.providers: dict[Mode, ModeProvider] = {}
-        self.took_off = False
+        self.took_off = False           # rose above AIRBORNE_ALT_M in this flight
+        self.flight_started = 0         # counts flight starts (the core resets the cascade on each)
         self.arm_t = 0.0
         self.touchdown_t: float | None = None
         self._landed_timer = 0.0
         self._last_update_t: float | None = None
-        self._gcs_lost_acted = False
         self._takeoff_alt: float | None = None
-        self.on_flight_start: Callable[[], None] | None = None
 
     # -- helpers -------------------------------------------------------------------------
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -83,17 +86,32 @@ class Commander:
     def ground_z(self) -> float:
         return self.home[2] if self.home is not None else 0.0
 
+    @property
+    def landed(self) -> LandedState:
+        """MAV_LANDED_STATE, derived from the flight phase."""
+        if not self.flying:
+            return LandedState.ON_GROUND
+        b = self.behaviour
+        if b is not None and b.landing:
+            return LandedState.LANDING
+        if not self.took_off or (b is not None and b.taking_off):
+            return LandedState.TAKEOFF
+        return LandedState.IN_AIR
+
     def set_home(self, pos) -> None:
         self.home = (pos[0], pos[1], pos[2])
         self.home_version += 1
 
-    def _start_flight(self, t: float) -> None:
+    def _start_flight(self) -> None:
         if not self.flying:
             self.flying = True
-            self.landed = LandedState.TAKEOFF
+            self.took_off = False
             self.touchdown_t = None
-            if self.on_flight_start:
-                self.on_flight_start()
+            self.flight_started += 1
+
+    def _takeoff(self, t: float, state: VehicleState) -> TakeoffBehaviour:
+        alt = self._takeoff_alt if self._takeoff_alt is not None else self.p.get("MIS_TAKEOFF_ALT")
+        return TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
 
     def _enter(self, t: float, state: VehicleState, mode: Mode) -> None:
         """Switch mode and set up its behaviour for the current situation."""
@@ -101,29 +119,20 @@ class Commander:
         if not self.armed:
             self.behaviour = None
             return
-        if not self.flying:
-            if mode == Mode.TAKEOFF:
-                alt = self._takeoff_alt if self._takeoff_alt is not None else self.p.get("MIS_TAKEOFF_ALT")
-                self.behaviour = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
-            elif mode in self.providers and mode in (Mode.MISSION, Mode.OFFBOARD):
-                self.behaviour = self.providers[mode].behaviour(t, state)
-            else:
-                self.behaviour = GroundIdle(state)
-            if self.behaviour.wants_flight:
-                self._start_flight(t)
-            return
-        if mode == Mode.HOLD:
+        if mode == Mode.TAKEOFF:
+            self.behaviour = self._takeoff(t, state)
+        elif mode in self.providers:
+            self.behaviour = self.providers[mode].behaviour(t, state, self.home or state.pos_enu_m, self.ground_z)
+        elif not self.flying:
+            self.behaviour = GroundIdle(state)
+        elif mode == Mode.HOLD:
             self.behaviour = HoldBehaviour(t, state, self.p)
-        elif mode == Mode.TAKEOFF:
-            alt = self._takeoff_alt if self._takeoff_alt is not None else self.p.get("MIS_TAKEOFF_ALT")
-            self.behaviour = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
         elif mode == Mode.LAND:
             self.behaviour = LandBehaviour(t, state, self.p, self.ground_z)
-            self.landed = LandedState.LANDING
         elif mode == Mode.RTL:
             self.behaviour = RtlBehaviour(t, state, self.p, self.home or state.pos_enu_m)
-        else:
-            self.behaviour = self.providers[mode].behaviour(t, state)
+        if not self.flying and self.behaviour.wants_flight(state):
+            self._start_flight()
 
     # -- requests ------------------------------------------------------------------------
     def arm(self, t: float, state: VehicleState | None, ready: Readiness, force: bool = False) -> Reply:
@@ -150,7 +159,7 @@ class Commander:
         self.arm_t = t
         self.took_off = False
         self.touchdown_t = None
-        self.landed = LandedState.ON_GROUND
+        self.failsafes.reset()
         self.set_home(state.pos_enu_m)
         self.say("Armed", Severity.INFO)
         self._enter(t, state, self.mode)
@@ -164,7 +173,6 @@ class Commander:
         self.armed = False
         self.flying = False
         self.behaviour = None
-        self.landed = LandedState.ON_GROUND
         self._takeoff_alt = None
         self.say(why, Severity.INFO)
         if self.mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF):
@@ -212,7 +220,9 @@ class Commander:
         return ACCEPTED
 
     # -- the periodic update ------------------------------------------------------------
-    def update(self, t: float, state: VehicleState | None, wall: WallFacts) -> None:
+    def update(self, t: float, state: VehicleState | None, facts: Facts, wall_since_arm_s: float,
+               ref: Reference | None) -> None:
+        """At the navigator rate. `ref` is the reference the cascade tracked on this tick."""
         dt = 0.0 if self._last_update_t is None else t - self._last_update_t
         self._last_update_t = t
         if state is None:
@@ -223,22 +233,10 @@ class Commander:
             return
         alt = state.pos_enu_m[2] - self.ground_z
         if self.flying:
-            if self.behaviour is not None:
-                status = self.behaviour.update(t, state)
-                if status == "done" and self.mode == Mode.TAKEOFF:
-                    self.landed = LandedState.IN_AIR
-                    self.say("Takeoff complete", Severity.INFO)
-                    self._enter(t, state, Mode.HOLD)
-                elif status == "done" and self.mode == Mode.MISSION:
-                    self.say("Mission finished, holding", Severity.INFO)
-                    self._enter(t, state, Mode.HOLD)
-            if alt > AIRBORNE_ALT_M:
-                self.took_off = True
-                if self.landed == LandedState.TAKEOFF and self.mode != Mode.TAKEOFF:
-                    self.landed = LandedState.IN_AIR
-            self._detect_touchdown(t, state, alt, dt)
-            self._gcs_failsafe(t, state, wall)
-        elif self.touchdown_t is not None or (self.took_off is False and self.mode in (Mode.LAND, Mode.RTL)):
+            self._fly(t, state, alt, dt, ref)
+        elif self.behaviour is not None and self.behaviour.wants_flight(state):
+            self._start_flight()
+        elif self.touchdown_t is not None or (not self.took_off and self.mode in (Mode.LAND, Mode.RTL)):
             if self.touchdown_t is None:
                 self.touchdown_t = t
             delay = self.p.get("COM_DISARM_LAND")
@@ -246,44 +244,44 @@ class Commander:
                 self.disarm(t, why="Disarmed after landing")
         else:
             delay = self.p.get("COM_DISARM_PRFLT")
-            if (delay >= 0.0 and t - self.arm_t >= delay and wall.wall_since_arm_s >= WALL_ARM_GRACE_S):
+            if delay >= 0.0 and t - self.arm_t >= delay and wall_since_arm_s >= WALL_ARM_GRACE_S:
                 self.disarm(t, why=f"Disarmed: no takeoff within {delay:g} s of arming")
+        if self.armed:
+            self._failsafes(t, state, facts)
 
-    def _detect_touchdown(self, t: float, state: VehicleState, alt: float, dt: float) -> None:
-        ref = self.behaviour.reference(t) if self.behaviour is not None else None
+    def _fly(self, t: float, state: VehicleState, alt: float, dt: float, ref: Reference | None) -> None:
+        if self.behaviour is not None and self.behaviour.update(t, state) is Status.DONE:
+            if self.mode == Mode.TAKEOFF:
+                self.say("Takeoff complete", Severity.INFO)
+                self._enter(t, state, Mode.HOLD)
+            elif self.mode == Mode.MISSION:
+                self.say("Mission finished, holding", Severity.INFO)
+                self._enter(t, state, Mode.HOLD)
+        if alt > AIRBORNE_ALT_M:
+            self.took_off = True
+        self._detect_touchdown(t, state, alt, dt, ref)
+
+    def _detect_touchdown(self, t: float, state: VehicleState, alt: float, dt: float,
+                          ref: Reference | None) -> None:
         pressing = ref is not None and ref.pos_enu_m[2] - self.ground_z < PRESSING_M
         if alt < LANDED_ALT_M and abs(state.vel_enu_m_s[2]) < LANDED_VZ_M_S and pressing and \
                 (self.took_off or self.mode in (Mode.LAND, Mode.RTL)):
             self._landed_timer += dt
             if self._landed_timer >= LANDED_FOR_S:
                 self.flying = False
-                self.landed = LandedState.ON_GROUND
                 self.touchdown_t = t
-                if hasattr(self.behaviour, "on_touchdown"):
-                    self.behaviour.on_touchdown()
+                self.behaviour.on_touchdown()
                 self.behaviour = GroundIdle(state)
                 self._landed_timer = 0.0
                 self.say("Landing detected", Severity.INFO)
         else:
             self._landed_timer = 0.0
 
-    def _gcs_failsafe(self, t: float, state: VehicleState, wall: WallFacts) -> None:
-        if not wall.gcs_lost:
-            if self._gcs_lost_acted:
-                self.say("GCS connection regained", Severity.INFO)
-            self._gcs_lost_acted = False
-            return
-        if self._gcs_lost_acted:
-            return
-        self._gcs_lost_acted = True
-        action = int(self.p.get("NAV_DLL_ACT"))
-        target = {1: Mode.HOLD, 2: Mode.RTL, 3: Mode.LAND}.get(action)
-        if target is None:
-            self.say("GCS connection lost (no action: NAV_DLL_ACT = 0)", Severity.WARNING)
-            return
-        self.say(f"Failsafe: GCS connection lost, {target.label.lower()}", Severity.CRITICAL)
-        if self.mode != target:
-            self._enter(t, state, target)
+    def _failsafes(self, t: float, state: VehicleState, facts: Facts) -> None:
+        for d in self.failsafes.update(facts, Situation(self.armed, self.flying, self.mode)):
+            self.say(d.text, d.severity)
+            if d.mode is not None and d.mode != self.mode:
+                self._enter(t, state, d.mode)
 
     def reference(self, t: float) -> Reference | None:
         return self.behaviour.reference(t) if self.behaviour is not None else None

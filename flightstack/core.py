@@ -1,6 +1,10 @@
 """The flight core: estimator -> commander/navigator -> cascade -> motor commands, per tick of
 simulated time. Pure: no sockets, no clock. The process shell (app.py) feeds it typed values
-decoded at the MAVLink edge and sends what it returns.
+decoded at the MAVLink edge, with the facts it measured in wall time, and sends what it returns.
+
+The core owns the vehicle's parts and wires them through constructors: the mission store and
+the offboard setpoint store are the commander's MISSION and OFFBOARD providers; everything the
+parts report comes back as typed events (`take_events`).
 """
 from __future__ import annotations
 
@@ -14,15 +18,18 @@ from flightstack.commander import Commander, Readiness, WallFacts
 from flightstack.control.cascade import Cascade, Measurement, Reference
 from flightstack.control.gains import CascadeGains
 from flightstack.estimator import TruthEstimator, finite_sample
+from flightstack.events import Event, Reply, Severity
+from flightstack.failsafe import Facts
 from flightstack.inputs import GpsFix, TruthSample, VehicleState
-from flightstack.events import Event, Severity
+from flightstack.mission.store import MissionStore
+from flightstack.modes import Mode
+from flightstack.offboard import OffboardStore
 from flightstack.params import ParamRegistry, cascade_gains, cascade_kind
 from flightstack.scheduler import Scheduler
 
 NAV_HZ = 50.0                    # commander and navigator
 BATTERY_HZ = 50.0
-BATTERY_LOW = 0.25
-BATTERY_CRITICAL = 0.10
+REPORT_EVERY = 500               # repeat a recurring problem's message every this many times
 
 
 @dataclass
@@ -39,28 +46,28 @@ class FlightCore:
         self.base_gains = base_gains
         self.params = params
         self.rate_hz = rate_hz
-        self.dt = 1.0 / rate_hz
+        self.period_us = int(round(1e6 / rate_hz))
         self.geo_home = home              # geodetic origin of the local frame (what GPS refers to)
         self.sched = Scheduler(rate_hz, {"navigator": NAV_HZ, "battery": BATTERY_HZ})
         self._battery_dt = 1.0 / BATTERY_HZ
         self.estimator = estimator or TruthEstimator()
-        self.commander = Commander(params)
-        self.commander.on_flight_start = self._flight_start
+        self.mission = MissionStore(params, home)
+        self.offboard = OffboardStore(params)
+        self.commander = Commander(params, {Mode.MISSION: self.mission, Mode.OFFBOARD: self.offboard})
         self.battery = Battery(params.get("BAT_CAPACITY"), int(params.get("BAT_N_CELLS")))
         self.kind = cascade_kind(params)
         self.cascade = Cascade(airframe, cascade_gains(params, base_gains), self.kind, rate_hz)
-        self._gains_version = params.version
+        self._params_version = params.version
+        self._flight_seen = 0
         self.gps: GpsFix | None = None
         self.time_us = 0
         self.ticks = 0
         self.output = Output([0.0] * 4, False)
         self.reference: Reference | None = None
-        self.events: list[Event] = []
-        self.wall = WallFacts()
+        self.events: list = []
         self.nonfinite_count = 0
         self.rejected_inputs = 0
-        self._reset_pending = False
-        self._battery_warned = 0
+        self.irregular_ticks = 0
 
     # -- inputs --------------------------------------------------------------------------
     def on_truth(self, s: TruthSample) -> None:
@@ -79,59 +86,97 @@ class FlightCore:
     def state(self) -> VehicleState | None:
         return self.estimator.state
 
+    @property
+    def t(self) -> float:
+        return self.time_us * 1e-6
+
     def readiness(self) -> Readiness:
         return Readiness(estimate=self.estimator.valid,
                          gps_fix=self.gps is not None and self.gps.fix_type >= 3,
-                         battery_ok=self.battery.remaining > BATTERY_CRITICAL)
+                         battery_ok=self.battery.remaining > self.params.get("BAT_CRIT_THR"))
+
+    # -- requests that span several parts ------------------------------------------------
+    def mission_start(self, first) -> Reply:
+        """MAV_CMD_MISSION_START: from item `first`, switch to MISSION and arm (as PX4)."""
+        r = self.mission.prepare_start(first)
+        if not r.ok:
+            return r
+        cmd = self.commander
+        r = cmd.set_mode(self.t, self.state, Mode.MISSION)
+        if not r.ok:
+            return r
+        return cmd.arm(self.t, self.state, self.readiness())
+
+    def mission_set_current(self, seq) -> Reply:
+        r, events = self.mission.set_current(seq)
+        self.events.extend(events)
+        cmd = self.commander
+        if r.ok and cmd.mode == Mode.MISSION and cmd.armed and self.state is not None:
+            cmd.set_mode(self.t, self.state, Mode.MISSION)
+        return r
+
+    def mission_commit(self, items) -> None:
+        """A new mission (an upload, a clear, a mission file)."""
+        self.events.extend(self.mission.commit(items))
 
     # -- the tick ------------------------------------------------------------------------
-    def _flight_start(self) -> None:
-        self._reset_pending = True
-
     def _apply_params(self) -> None:
-        """Gain changes take effect on the next tick, bumplessly; a cascade change waits for
-        the next arming (it is applied while disarmed)."""
-        if self.params.version == self._gains_version:
-            return
-        self._gains_version = self.params.version
-        kind = cascade_kind(self.params)
-        gains = cascade_gains(self.params, self.base_gains)
-        if kind != self.kind and not self.commander.armed:
-            self.kind = kind
-            self.cascade = Cascade(self.airframe, gains, kind, self.rate_hz)
-        else:
-            self.cascade.set_gains(gains)
+        """Gain changes take effect on the next tick, bumplessly. A cascade change waits for the
+        next arming: it is applied while disarmed. Battery settings apply at once."""
+        p = self.params
+        if p.version != self._params_version:
+            self._params_version = p.version
+            self.cascade.set_gains(cascade_gains(p, self.base_gains))
+            self.battery.configure(p.get("BAT_CAPACITY"), int(p.get("BAT_N_CELLS")))
+        if not self.commander.armed:
+            kind = cascade_kind(p)
+            if kind is not self.kind:
+                self.kind = kind
+                self.cascade = Cascade(self.airframe, cascade_gains(p, self.base_gains), kind, self.rate_hz)
 
-    def tick(self, time_us: int) -> Output:
+    def _check_period(self, time_us: int) -> None:
+        """Lockstep gives one tick per control period. A tick after a gap (a lost step) or out
+        of order still runs with the fixed period the controllers are tuned for: it is counted
+        and reported, never silently absorbed."""
+        if self.ticks and time_us - self.time_us != self.period_us:
+            self.irregular_ticks += 1
+            if self.irregular_ticks == 1 or self.irregular_ticks % REPORT_EVERY == 0:
+                self.events.append(Event(Severity.WARNING, f"Control tick at t={time_us / 1e6:.3f} s is "
+                                         f"{(time_us - self.time_us) / 1e3:g} ms after the last, not "
+                                         f"{self.period_us / 1e3:g} ms ({self.irregular_ticks}x)"))
+
+    def tick(self, time_us: int, wall: WallFacts | None = None) -> Output:
+        """One control tick at simulated time `time_us`; `wall` holds the facts measured at
+        the process edge in wall time."""
+        self._check_period(time_us)
         self.time_us = time_us
         t = time_us * 1e-6
         state = self.estimator.state
         self._apply_params()
-        if self.sched.due("navigator"):
-            self.commander.update(t, state, self.wall)
-            self._battery_check()
         cmd = self.commander
+        if self.sched.due("navigator"):
+            wall = wall or WallFacts(offboard_fresh=self.offboard.fresh)
+            facts = Facts(gcs_lost=wall.gcs_lost, offboard_fresh=wall.offboard_fresh,
+                          battery_remaining=self.battery.remaining,
+                          mission_replaced=self.mission.take_replaced())
+            cmd.update(t, state, facts, wall.wall_since_arm_s, self.reference)
+            self.events.extend(self.mission.progress(cmd.mode == Mode.MISSION and cmd.armed))
         controls = [0.0, 0.0, 0.0, 0.0]
+        self.reference = None
         if cmd.armed and state is not None:
             if cmd.flying:
                 meas = Measurement(state.pos_enu_m, state.vel_enu_m_s, state.att_rad, state.rates_flu_rad_s)
-                if self._reset_pending:
+                if cmd.flight_started != self._flight_seen:
+                    self._flight_seen = cmd.flight_started
                     idle = self.params.get("MOT_IDLE") * self.airframe.thrust_max_n
                     self.cascade.reset(meas, thrust_n=idle)
-                    self._reset_pending = False
                 ref = cmd.reference(t)
                 self.reference = ref
                 out = self.cascade.update(meas, ref)
-                if math.isfinite(out[0] + out[1] + out[2] + out[3]):
-                    controls = out
-                else:
-                    controls = self._nonfinite(meas)
+                controls = out if math.isfinite(out[0] + out[1] + out[2] + out[3]) else self._nonfinite(meas)
             else:
                 idle = self.params.get("MOT_IDLE")
                 controls = [idle, idle, idle, idle]
-                self.reference = None
-        else:
-            self.reference = None
         if self.sched.due("battery"):
             # slow-varying: integrated at the battery task's rate, over its period
             tmax = self.airframe.thrust_max_n
@@ -148,22 +193,15 @@ class FlightCore:
         """A non-finite controller output never reaches the motors: restart the cascade at the
         measured state and hold hover thrust for this tick."""
         self.nonfinite_count += 1
-        if self.nonfinite_count == 1 or self.nonfinite_count % 500 == 0:
+        if self.nonfinite_count == 1 or self.nonfinite_count % REPORT_EVERY == 0:
             self.events.append(Event(Severity.CRITICAL,
                                      f"Controller output not finite ({self.nonfinite_count}x): controller reset"))
         self.cascade.reset(meas)
         u = self.airframe.hover_thrust_n / self.airframe.thrust_max_n
         return [u, u, u, u]
 
-    def _battery_check(self) -> None:
-        r = self.battery.remaining
-        if r < BATTERY_CRITICAL and self._battery_warned < 2:
-            self._battery_warned = 2
-            self.events.append(Event(Severity.CRITICAL, f"Battery critical: {r * 100:.0f} % remaining, land now"))
-        elif r < BATTERY_LOW and self._battery_warned < 1:
-            self._battery_warned = 1
-            self.events.append(Event(Severity.WARNING, f"Battery low: {r * 100:.0f} % remaining"))
-
-    def take_events(self) -> list[Event]:
+    def take_events(self) -> list:
+        """Everything reported since the last call, in order: Event (operator messages),
+        ItemReached and MissionProgress."""
         ev, self.events = self.events, []
         return ev

@@ -53,3 +53,25 @@ class Reply(NamedTuple):
 
 
 ACCEPTED = Reply(Result.ACCEPTED)
+
+
+class MissionState(IntEnum):
+    """MISSION_STATE values (MISSION_CURRENT.mission_state)."""
+    UNKNOWN = 0
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5
+
+
+class ItemReached(NamedTuple):
+    """A mission item was reached (MISSION_ITEM_REACHED)."""
+    seq: int
+
+
+class MissionProgress(NamedTuple):
+    """The current item, the item count or the mission state changed (MISSION_CURRENT)."""
+    seq: int
+    total: int
+    state: MissionState

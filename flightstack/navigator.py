@@ -2,12 +2,17 @@
 reference the cascade tracks (position, velocity and acceleration feed-forward, yaw), as
 functions of simulated time. World ENU; yaw ENU (from east, counter-clockwise), rad.
 
-Each behaviour has `reference(t)` (called every control tick, cheap) and `update(t, state)`
-(called at the navigator rate), which returns "done" when its job is finished.
+Each behaviour has
+    reference(t) -> Reference     every control tick; cheap, and free of side effects
+    update(t, state) -> Status    at the navigator rate; DONE when its job is finished
+    wants_flight(state) -> bool   whether the motors should start from the ground for it now
+    landing, taking_off -> bool   whether it is bringing the vehicle down to land, or up from it
+    on_touchdown()                the commander detected a landing while it was flying
 """
 from __future__ import annotations
 
 import math
+from enum import Enum
 
 from flightstack.control.cascade import Reference
 from flightstack.inputs import VehicleState
@@ -17,9 +22,14 @@ from flightstack.trajectory import Hold, Leg, leg_speed
 Vec3 = tuple[float, float, float]
 
 
+class Status(Enum):
+    RUNNING = "running"
+    DONE = "done"
+
+
 class Behaviour:
+    """The base: follow `traj` at heading `yaw` (rad, ENU) and never finish."""
     name = "idle"
-    wants_flight = False        # start the motors from the ground for this behaviour
     traj = None
     yaw = 0.0
 
@@ -27,8 +37,22 @@ class Behaviour:
         s = self.traj.sample(t)
         return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
 
-    def update(self, t: float, state: VehicleState) -> str | None:
-        return None
+    def update(self, t: float, state: VehicleState) -> Status:
+        return Status.RUNNING
+
+    def wants_flight(self, state: VehicleState) -> bool:
+        return False
+
+    @property
+    def landing(self) -> bool:
+        return False
+
+    @property
+    def taking_off(self) -> bool:
+        return False
+
+    def on_touchdown(self) -> None:
+        pass
 
 
 def stopping_point(state: VehicleState, a_max: float) -> Vec3:
@@ -60,7 +84,6 @@ class HoldBehaviour(Behaviour):
 class TakeoffBehaviour(Behaviour):
     """Climb vertically to `alt_m` above the ground (home altitude) at MPC_TKO_SPEED."""
     name = "takeoff"
-    wants_flight = True
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, ground_z: float, alt_m: float):
         x, y, z = state.pos_enu_m
@@ -68,10 +91,17 @@ class TakeoffBehaviour(Behaviour):
         self.target = (x, y, ground_z + alt_m)
         self.traj = Leg((x, y, z), self.target, t, p.get("MPC_TKO_SPEED"), p.get("MPC_ACC_VERT"))
 
-    def update(self, t: float, state: VehicleState) -> str | None:
+    def update(self, t: float, state: VehicleState) -> Status:
         if self.traj.done(t) and abs(state.pos_enu_m[2] - self.target[2]) < 0.15:
-            return "done"
-        return None
+            return Status.DONE
+        return Status.RUNNING
+
+    def wants_flight(self, state: VehicleState) -> bool:
+        return True
+
+    @property
+    def taking_off(self) -> bool:
+        return True
 
 
 class LandBehaviour(Behaviour):
@@ -96,6 +126,10 @@ class LandBehaviour(Behaviour):
         self.legs.append(Leg(start, (x, y, below), t, p.get("MPC_LAND_SPEED"), a))
         self.traj = self.legs[0]
 
+    @property
+    def landing(self) -> bool:
+        return True
+
     def reference(self, t: float) -> Reference:
         traj = self.legs[0] if not self.legs[0].done(t) else self.legs[-1]
         s = traj.sample(t)
@@ -112,10 +146,8 @@ class RtlBehaviour(Behaviour):
         self.yaw = state.att_rad[2]
         x, y, z = state.pos_enu_m
         ret_z = max(z, home[2] + p.get("RTL_RETURN_ALT"))
-        self.phase = "climb"
-        self.land: LandBehaviour | None = None
+        self.land: LandBehaviour | None = None      # set once over home: the last phase
         if math.hypot(x - home[0], y - home[1]) < 1.0:
-            self.phase = "land"
             self.land = LandBehaviour(t, state, p, home[2], at=home)
             self.traj = None
             return
@@ -133,11 +165,14 @@ class RtlBehaviour(Behaviour):
         s = traj.sample(t)
         return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
 
-    def update(self, t: float, state: VehicleState) -> str | None:
+    @property
+    def landing(self) -> bool:
+        return self.land is not None
+
+    def update(self, t: float, state: VehicleState) -> Status:
         if self.land is None and self.back.done(t):
-            self.phase = "land"
             self.land = LandBehaviour(t, state, self.p, self.home[2], at=self.home)
-        return None
+        return Status.RUNNING
 
 
 class GroundIdle(Behaviour):

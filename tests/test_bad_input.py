@@ -45,7 +45,7 @@ def test_bad_airframe_files_name_field_and_problem(tmp_path, old, new, expect):
 
 @pytest.mark.parametrize("old,new,expect", [
     ("  x: {wc: 1.5, w0: 20, td_r: 2.0, td_h: 0.2}\n", "", ["channels.x", "missing required section"]),
-    ("x: {wc: 1.5, w0: 20", "x: {wc: 1.5, w0: -20", ["channels.x.w0", "must be > 0"]),
+    ("x: {wc: 1.5, w0: 20", "x: {wc: 1.5, w0: -20", ["channels.x.w0", "must be >= 0.1"]),
     ("x: {wc: 1.5, w0: 20", "x: {wc: .nan, w0: 20", ["channels.x.wc", "NaN"]),
     ("x: {wc: 1.5, w0: 20", "x: {wc: 1.5, omega0: 20", ["channels.x.omega0", "unknown key"]),
     ("  kappa: 0.3", "  kapa: 0.3", ["smc.kapa", "unknown key"]),

@@ -8,10 +8,11 @@ import pytest
 from closedloop.cases import spiral
 from closedloop.vehicle import InProcessMission, InProcessVehicle
 from flightstack.commander import WallFacts
+from flightstack.events import ItemReached
 from flightstack.events import Result
 from flightstack.modes import Mode
 from flightstack.inputs import TruthSample
-from flightstack.offboard import OffboardStore, Setpoint
+from flightstack.offboard import Setpoint
 from quadcommon import mission as mi
 from quadcommon.frames import enu_to_ned
 
@@ -81,10 +82,10 @@ def test_preflight_auto_disarm_needs_simulated_and_wall_time():
     v.run_for(0.5)
     c = v.core.commander
     assert c.arm(v.t, v.core.state, v.core.readiness()).ok
-    v.core.wall = WallFacts(wall_since_arm_s=0.5)     # a fast sim: little wall time has passed
+    v.wall = WallFacts(wall_since_arm_s=0.5)     # a fast sim: little wall time has passed
     v.run_for(15.0)
     assert c.armed
-    v.core.wall = WallFacts(wall_since_arm_s=6.0)
+    v.wall = WallFacts(wall_since_arm_s=6.0)
     v.run_for(0.1)
     assert not c.armed
     assert any("no takeoff" in e.text for e in v.events)
@@ -95,7 +96,7 @@ def test_gcs_loss_failsafe(action, mode):
     v, c = armed_and_airborne()
     v.params.set("NAV_DLL_ACT", action)
     c.set_mode(v.t, v.core.state, Mode.HOLD)
-    v.core.wall = WallFacts(gcs_lost=True, wall_since_arm_s=100.0)
+    v.wall = WallFacts(gcs_lost=True, wall_since_arm_s=100.0)
     v.run_for(0.2)
     assert c.mode == mode
     assert any("GCS connection lost" in e.text for e in v.events)
@@ -121,13 +122,9 @@ def test_waypoint_mission_reaches_every_item_and_lands():
              mi.MissionItem(mi.NAV_LAND, mi.FRAME_LOCAL_NED, x=math.nan, y=math.nan, z=math.nan)]
     m = InProcessMission(v, items, 0)
     assert m.start().ok
-    reached = []
     while v.t < 90 and v.core.commander.armed:
         v.step()
-        b = m.behaviour_obj
-        if b is not None:
-            reached += b.reached
-            b.reached.clear()
+    reached = [e.seq for e in v.events if type(e) is ItemReached]
     assert reached == list(range(len(items)))
     assert not v.core.commander.armed
     assert math.hypot(v.pos[0], v.pos[1] - 6.0) < 0.3 and abs(v.pos[2]) < 0.01
@@ -141,8 +138,8 @@ def test_timed_step_mission_holds_each_level_within_5_cm():
             [wp(x, x, max(x, 0.5), hold=5.0) for x in levels]
     m = InProcessMission(v, items, 1)
     assert m.start().ok
-    v.run_for(30.0, until=lambda v: m.behaviour_obj is not None and m.behaviour_obj.phase == "timed")
-    t0 = m.behaviour_obj.t0
+    v.run_for(30.0, until=lambda v: m.behaviour_obj is not None and m.behaviour_obj.phase.value == "timed")
+    t0 = m.behaviour_obj.timed.t0
     for k, x in enumerate(levels):
         # the last 1.5 s of each 5 s level
         v.run_for(t0 + 5.0 * k + 3.5 - v.t)
@@ -160,8 +157,8 @@ def test_timed_spline_spiral_tracks_within_5_mm():
         items.append(mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0.5, 0.0, 0.0, 30.0, n, e, d))
     m = InProcessMission(v, items, 2)
     assert m.start().ok
-    v.run_for(30.0, until=lambda v: m.behaviour_obj is not None and m.behaviour_obj.phase == "timed")
-    t0 = m.behaviour_obj.t0
+    v.run_for(30.0, until=lambda v: m.behaviour_obj is not None and m.behaviour_obj.phase.value == "timed")
+    t0 = m.behaviour_obj.timed.t0
     v.run_for(t0 + 3.0 - v.t)
     err = watch(v, 16.0, lambda v: np.subtract(v.pos, spiral(v.t - t0).pos_enu_m))
     rmse = math.sqrt((err ** 2).sum(axis=1).mean())
@@ -170,12 +167,10 @@ def test_timed_spline_spiral_tracks_within_5_mm():
 
 def test_offboard_tracks_setpoints_and_holds_when_they_stop():
     v, c = armed_and_airborne()
-    store = OffboardStore(v.params)
-    c.providers[Mode.OFFBOARD] = store
+    store = v.core.offboard
     assert c.set_mode(v.t, v.core.state, Mode.OFFBOARD).result == Result.TEMPORARILY_REJECTED
     target = (3.0, -2.0, 4.0)
     store.accept(Setpoint(target, None, None, None, None), 0.0, v.t)
-    store.fresh = True
     assert c.set_mode(v.t, v.core.state, Mode.OFFBOARD).ok
     v.run_for(8.0)
     assert np.allclose(v.pos, target, atol=0.05)

@@ -12,21 +12,46 @@ Every LESO is fed the input realised over the last interval: for attitude channe
 the mixed, clipped and lag-modelled thrusts divided by inertia; for position channels the
 acceleration that this thrust produces at the measured attitude. Frames: world ENU, body FLU,
 ZYX Euler angles, SI units.
+
+Every channel has the one interface of flightstack/control/channels.py; the cascade kind only
+chooses their classes. The paper-literal reproduction is its own class, `LiteralCascade`.
 """
 from __future__ import annotations
 
 import math
+from enum import Enum
 from typing import NamedTuple
 
 from quadcommon.airframe import Airframe
 from flightstack.control.attitude_ref import (AttitudeReference, ReferenceRate,
                                               literal_attitude_reference)
-from flightstack.control.gains import CascadeGains
-from flightstack.control.ladrc import LadrcChannel, SmcAladrcChannel
+from flightstack.control.channels import LadrcChannel, PidChannel, SmcAladrcChannel
+from flightstack.control.gains import ATTITUDE_CHANNELS, POSITION_CHANNELS, CascadeGains
 from flightstack.control.mixer import ActuatorModel, Mixer
-from flightstack.control.pid import PidChannel
 
-CASCADES = ("smc-aladrc", "ladrc", "pid")
+
+class CascadeKind(Enum):
+    """The named cascades: (position channel class, attitude channel class)."""
+    SMC_ALADRC = "smc-aladrc"
+    LADRC = "ladrc"
+    PID = "pid"
+
+    @classmethod
+    def parse(cls, kind: "str | CascadeKind") -> "CascadeKind":
+        if isinstance(kind, CascadeKind):
+            return kind
+        try:
+            return cls(kind)
+        except ValueError:
+            raise ValueError(f"unknown cascade {kind!r}; expected one of {', '.join(CASCADES)}") from None
+
+
+CASCADES = tuple(k.value for k in CascadeKind)
+_CHANNEL_CLASSES = {
+    CascadeKind.SMC_ALADRC: (SmcAladrcChannel, LadrcChannel),
+    CascadeKind.LADRC: (LadrcChannel, LadrcChannel),
+    CascadeKind.PID: (PidChannel, PidChannel),
+}
 
 
 class Measurement(NamedTuple):
@@ -46,12 +71,12 @@ class Reference(NamedTuple):
 
 class Snapshot(NamedTuple):
     """What telemetry shows of the controller (one call per telemetry period, not per tick)."""
-    disturbance: tuple[float, ...]       # LESO z3 per channel x, y, z, roll, pitch, yaw (0 for pid)
+    disturbance: tuple[float, ...]       # per channel x, y, z, roll, pitch, yaw (LESO z3; PID: integral)
     target_pos: tuple[float, float, float]
     target_vel: tuple[float, float, float]
     target_acc: tuple[float, float, float]
     target_att: tuple[float, float, float]
-    kp: tuple[float, float, float]       # current position PD gains (adapted for smc-aladrc)
+    kp: tuple[float, float, float]       # current position PD gains (adapted, for smc-aladrc)
     kd: tuple[float, float, float]
     surface: tuple[float, float, float]  # sliding variable S per position axis (0 if none)
     thrust_n: tuple[float, float, float, float]
@@ -59,50 +84,37 @@ class Snapshot(NamedTuple):
 
 
 def check_cascade(kind: str) -> str:
-    if kind not in CASCADES:
-        raise ValueError(f"unknown cascade {kind!r}; expected one of {', '.join(CASCADES)}")
-    return kind
+    return CascadeKind.parse(kind).value
 
 
 class Cascade:
-    """The full controller for one vehicle. Call `reset` at start, then `update` once per tick."""
+    """The full controller for one vehicle. Call `reset` at start, then `update` once per tick;
+    `update` returns the four normalised motor commands."""
 
-    def __init__(self, airframe: Airframe, gains: CascadeGains, kind: str = "smc-aladrc",
-                 rate_hz: float = 500.0, literal: bool = False):
-        self.kind = check_cascade(kind)
+    def __init__(self, airframe: Airframe, gains: CascadeGains, kind: "str | CascadeKind" = "smc-aladrc",
+                 rate_hz: float = 500.0):
+        self.kind = CascadeKind.parse(kind)
         if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
             raise ValueError(f"control rate must be a positive number of Hz, got {rate_hz}")
         self.airframe = airframe
-        self.literal = literal
-        self.dt = 1.0 / rate_hz
+        self.dt = dt = 1.0 / rate_hz
         self.mass = airframe.mass_kg
         self.g = airframe.gravity_m_s2
         self.inertia = airframe.inertia_kg_m2
         self.mixer = Mixer(airframe)
-        self.actuators = ActuatorModel(airframe, self.dt)
+        self.actuators = ActuatorModel(airframe, dt)
         self.tmax = airframe.thrust_max_n
         self._inv_tmax = 1.0 / self.tmax
         self.gains = gains
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
-        dt = self.dt
         self.roll_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
-        if kind == "pid":
-            self.pos_channels = [PidChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
-            self.att_channels = [PidChannel(gains.channel(c), dt, wrap=(c == "yaw"))
-                        for c in ("roll", "pitch", "yaw")]
-        else:
-            if kind == "smc-aladrc":
-                self.pos_channels = [SmcAladrcChannel(gains.channel(c), gains.smc[c], gains.adaptive, dt)
-                            for c in ("x", "y", "z")]
-            else:
-                self.pos_channels = [LadrcChannel(gains.channel(c), dt) for c in ("x", "y", "z")]
-            self.att_channels = [LadrcChannel(gains.channel(c), dt, wrap=(c == "yaw"))
-                        for c in ("roll", "pitch", "yaw")]
+        pos_cls, att_cls = _CHANNEL_CLASSES[self.kind]
+        self.pos_channels = [pos_cls(gains, c, dt) for c in POSITION_CHANNELS]
+        self.att_channels = [att_cls(gains, c, dt) for c in ATTITUDE_CHANNELS]
         self.u_pos = [0.0, 0.0, 0.0]      # realised accelerations over the last interval
         self.u_att = [0.0, 0.0, 0.0]
         self.thrust_cmd_n = [0.0] * 4
-        self.virtual = (0.0,) * 6         # literal mode output
         self.saturated = False
         self.target_att = (0.0, 0.0, 0.0)
 
@@ -112,14 +124,8 @@ class Cascade:
         and adapted-gain states are kept."""
         self.gains = gains
         dt = self.dt
-        for ch, name in zip(self.pos_channels, ("x", "y", "z")):
-            g = gains.channel(name)
-            if isinstance(ch, SmcAladrcChannel):
-                ch.configure_all(g, gains.smc[name], gains.adaptive, dt)
-            else:
-                ch.configure(g, dt)
-        for ch, name in zip(self.att_channels, ("roll", "pitch", "yaw")):
-            ch.configure(gains.channel(name), dt)
+        for ch in self.pos_channels + self.att_channels:
+            ch.configure(gains, dt)
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
         self.roll_rate_ff.configure(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff.configure(gains.att_ff_tau_s, dt)
@@ -141,44 +147,37 @@ class Cascade:
         self.u_att = [0.0, 0.0, 0.0]
         self.saturated = False
 
-    def update(self, m: Measurement, ref: Reference) -> list[float]:
-        """One control tick. Returns normalised motor commands (4 floats in 0..1); in literal
-        mode returns the six virtual accelerations instead."""
-        pid = self.kind == "pid"
-        # LADRC channels take the input realised over the last interval; PID the measured rate.
-        aux = m.vel_enu_m_s if pid else self.u_pos
+    def _loops(self, m: Measurement, ref: Reference):
+        """The position loops, the attitude reference and the attitude loops of one tick:
+        (a_x, a_y, a_z, u_roll, u_pitch, u_yaw, total thrust N, trigonometry of the attitude)."""
         sat = self.saturated
         px, py, pz = self.pos_channels
-        px.frozen = py.frozen = pz.frozen = sat
         rp, rv, ra = ref.pos_enu_m, ref.vel_enu_m_s, ref.acc_enu_m_s2
-        mp = m.pos_enu_m
-        ax = px.update(mp[0], aux[0], rp[0], rv[0], ra[0])
-        ay = py.update(mp[1], aux[1], rp[1], rv[1], ra[1])
-        az = pz.update(mp[2], aux[2], rp[2], rv[2], ra[2])
+        mp, mv, up = m.pos_enu_m, m.vel_enu_m_s, self.u_pos
+        ax = px.update(mp[0], mv[0], up[0], rp[0], rv[0], ra[0], sat)
+        ay = py.update(mp[1], mv[1], up[1], rp[1], rv[1], ra[1], sat)
+        az = pz.update(mp[2], mv[2], up[2], rp[2], rv[2], ra[2], sat)
         roll, pitch, yaw = m.att_rad
-        sr, crl = math.sin(roll), math.cos(roll)
-        sp, cpt = math.sin(pitch), math.cos(pitch)
-        sy, cyw = math.sin(yaw), math.cos(yaw)
-        if self.literal:
-            roll_d, pitch_d = literal_attitude_reference(ax, ay, az + self.g, cyw, sy)
-            f_n = 0.0
-        else:
-            roll_d, pitch_d, f_n = self.attref.update(ax, ay, az, crl * cpt, cyw, sy)
+        trig = (math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw), math.cos(yaw))
+        sr, crl, sp, cpt, sy, cyw = trig
+        roll_d, pitch_d, f_n = self._attitude_reference(ax, ay, az, crl * cpt, cyw, sy)
         self.target_att = (roll_d, pitch_d, ref.yaw_rad)
         rr = self.roll_rate_ff.update(roll_d)
         pr = self.pitch_rate_ff.update(pitch_d)
         cr, cp, cy = self.att_channels
-        if pid:
-            aux = m.rates_flu_rad_s
-            cr.frozen = cp.frozen = cy.frozen = sat
-        else:
-            aux = self.u_att
-        u_r = cr.update(roll, aux[0], roll_d, rr)
-        u_p = cp.update(pitch, aux[1], pitch_d, pr)
-        u_y = cy.update(yaw, aux[2], ref.yaw_rad, ref.yaw_rate_rad_s)
+        w, ua = m.rates_flu_rad_s, self.u_att
+        u_r = cr.update(roll, w[0], ua[0], roll_d, rr, 0.0, sat)
+        u_p = cp.update(pitch, w[1], ua[1], pitch_d, pr, 0.0, sat)
+        u_y = cy.update(yaw, w[2], ua[2], ref.yaw_rad, ref.yaw_rate_rad_s, 0.0, sat)
+        return ax, ay, az, u_r, u_p, u_y, f_n, trig
+
+    def _attitude_reference(self, ax, ay, az, tilt, cyw, sy):
+        return self.attref.update(ax, ay, az, tilt, cyw, sy)
+
+    def update(self, m: Measurement, ref: Reference) -> list[float]:
+        """One control tick: normalised motor commands (4 floats in 0..1)."""
+        ax, ay, az, u_r, u_p, u_y, f_n, (sr, crl, sp, cpt, sy, cyw) = self._loops(m, ref)
         jx, jy, jz = self.inertia
-        if self.literal:
-            return self._finish_literal(ax, ay, az, u_r, u_p, u_y, crl * cpt)
         mixer = self.mixer
         cmd = mixer.mix(f_n, jx * u_r, jy * u_p, jz * u_y)
         self.thrust_cmd_n = cmd
@@ -193,27 +192,34 @@ class Cascade:
         inv = self._inv_tmax
         return [cmd[0] * inv, cmd[1] * inv, cmd[2] * inv, cmd[3] * inv]
 
-    def _finish_literal(self, ax, ay, az, u_r, u_p, u_y, tilt):
-        """Paper-literal mode: the virtual inputs drive the decoupled eq. 8 directly and are
-        realised exactly; the motor thrusts they would need are worked out for the record
-        (eq. 7 inverted, eq. 9 for the collective)."""
+    def snapshot(self) -> Snapshot:
+        chans = [ch.snapshot() for ch in self.pos_channels + self.att_channels]
+        pos = chans[:3]
+        tds = [ch.td for ch in self.pos_channels]
+        return Snapshot(tuple(c.disturbance for c in chans), tuple(t.v1 for t in tds),
+                        tuple(t.v2 for t in tds), tuple(t.a for t in tds), self.target_att,
+                        tuple(c.kp for c in pos), tuple(c.kd for c in pos), tuple(c.surface for c in pos),
+                        tuple(self.thrust_cmd_n), self.saturated)
+
+
+class LiteralCascade(Cascade):
+    """The paper-literal reproduction (CONTROL.md, finding 2): the same channels, but the virtual
+    inputs drive the decoupled eq. 8 directly and are realised exactly. `update` returns the six
+    virtual accelerations (a_x, a_y, a_z + g, u_roll, u_pitch, u_yaw) for sitl.plant.LiteralPlant;
+    the motor thrusts they would need are worked out for the record (eq. 7 inverted, eq. 9)."""
+
+    def _attitude_reference(self, ax, ay, az, tilt, cyw, sy):
+        roll_d, pitch_d = literal_attitude_reference(ax, ay, az + self.g, cyw, sy)
+        return roll_d, pitch_d, 0.0
+
+    def update(self, m: Measurement, ref: Reference) -> tuple[float, ...]:
+        ax, ay, az, u_r, u_p, u_y, _, (sr, crl, sp, cpt, sy, cyw) = self._loops(m, ref)
         gz = az + self.g
+        tilt = crl * cpt
         self.u_pos = [ax, ay, az]
         self.u_att = [u_r, u_p, u_y]
         f_n = self.mass * gz / (tilt if abs(tilt) > 1e-6 else 1e-6)
         jx, jy, jz = self.inertia
         w = (f_n, jx * u_r, jy * u_p, jz * u_y)
         self.thrust_cmd_n = [r[0] * w[0] + r[1] * w[1] + r[2] * w[2] + r[3] * w[3] for r in self.mixer.inv]
-        self.virtual = (ax, ay, gz, u_r, u_p, u_y)
-        return self.virtual
-
-    def snapshot(self, ref: Reference | None = None) -> Snapshot:
-        pos, att = self.pos_channels, self.att_channels
-        z3 = tuple(getattr(ch, "leso", None).z3 if hasattr(ch, "leso") else 0.0 for ch in pos + att)
-        tds = [ch.td for ch in pos]
-        kp = tuple(ch.adapt.kp if isinstance(ch, SmcAladrcChannel) else ch.kp for ch in pos)
-        kd = tuple(ch.adapt.kd if isinstance(ch, SmcAladrcChannel) else ch.kd for ch in pos)
-        surf = tuple(ch.surface.s if isinstance(ch, SmcAladrcChannel) else 0.0 for ch in pos)
-        return Snapshot(z3, tuple(t.v1 for t in tds), tuple(t.v2 for t in tds),
-                        tuple(t.a for t in tds), self.target_att, kp, kd, surf,
-                        tuple(self.thrust_cmd_n), self.saturated)
+        return (ax, ay, gz, u_r, u_p, u_y)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-_TWO_PI = 2.0 * math.pi
+from quadcommon.frames import wrap_pi
 
 
 def leso_gains(w0: float, dt: float) -> tuple[float, float, float]:
@@ -51,10 +51,10 @@ class Leso:
         p2 = self.z2 + dt * acc
         e = y - p1
         if self.wrap:
-            e = (e + math.pi) % _TWO_PI - math.pi
+            e = wrap_pi(e)
             p1 = y - e
         self.z1 = p1 + self.l1 * e
         self.z2 = p2 + self.l2 * e
         self.z3 = self.z3 + self.l3 * e
         if self.wrap:
-            self.z1 = (self.z1 + math.pi) % _TWO_PI - math.pi
+            self.z1 = wrap_pi(self.z1)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-_TWO_PI = 2.0 * math.pi
+from quadcommon.frames import wrap_pi
 
 
 def fhan(x1: float, x2: float, r: float, h0: float) -> float:
@@ -63,12 +63,12 @@ class TrackingDifferentiator:
         v1, v2 = self.v1, self.v2
         e = v1 - r
         if self.wrap:
-            e = (e + math.pi) % _TWO_PI - math.pi
+            e = wrap_pi(e)
         a = fhan(e, v2 - rdot, self.r_speed, self.h0) + rddot
         dt = self.dt
         nv1 = v1 + dt * v2
         if self.wrap:
-            nv1 = (nv1 + math.pi) % _TWO_PI - math.pi
+            nv1 = wrap_pi(nv1)
         self.v1 = nv1
         self.v2 = v2 + dt * a
         self.a = a

@@ -8,9 +8,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from quadcommon.frames import yaw_ned_to_enu
 from flightstack.events import ACCEPTED, Reply, Result
 from flightstack.mavlink.codec import mavlink
-from flightstack.modes import describe_px4, mode_from_px4
+from flightstack.modes import Mode, describe_px4, mode_from_px4
 
 M = mavlink
 GLOBAL_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -107,11 +108,9 @@ class CommandHandler:
         return p7
 
     def cmd_21(self, c, link, addr):           # MAV_CMD_NAV_LAND
-        from flightstack.modes import Mode
         return self.core.commander.set_mode(self._t(), self.core.state, Mode.LAND)
 
     def cmd_20(self, c, link, addr):           # MAV_CMD_NAV_RETURN_TO_LAUNCH
-        from flightstack.modes import Mode
         return self.core.commander.set_mode(self._t(), self.core.state, Mode.RTL)
 
     def cmd_192(self, c, link, addr):          # MAV_CMD_DO_REPOSITION
@@ -132,7 +131,6 @@ class CommandHandler:
         target = self.gcs.local_enu(p[4], p[5], alt)
         yaw = None
         if given(p[3]):
-            from quadcommon.frames import yaw_ned_to_enu
             yaw = yaw_ned_to_enu(math.radians(p[3]))
         return self.core.commander.reposition(self._t(), st, target, yaw)
 
@@ -149,12 +147,12 @@ class CommandHandler:
         self.core.commander.set_home(self.gcs.local_enu(p[4], p[5], p[6]))
         return ACCEPTED
 
-    # -- missions (the mission manager answers) -------------------------------------------
+    # -- missions --------------------------------------------------------------------------
     def cmd_300(self, c, link, addr):          # MAV_CMD_MISSION_START
-        return self.gcs.mission_start(c.params[0])
+        return self.core.mission_start(c.params[0])
 
     def cmd_224(self, c, link, addr):          # MAV_CMD_DO_SET_MISSION_CURRENT
-        return self.gcs.mission_set_current(c.params[0])
+        return self.core.mission_set_current(c.params[0])
 
     # -- messages and capabilities --------------------------------------------------------
     def cmd_512(self, c, link, addr):          # MAV_CMD_REQUEST_MESSAGE

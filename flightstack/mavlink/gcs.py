@@ -3,6 +3,7 @@ ground stations expect (handshake, commands, parameters, missions, FTP refusal, 
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 from quadcommon.frames import ned_to_enu
 from flightstack.core import FlightCore
@@ -10,6 +11,7 @@ from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
 from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
 from flightstack.mavlink.links import Link
+from flightstack.mavlink.mission import MissionProtocol, event_message
 from flightstack.mavlink.paramproto import ParamProtocol
 from flightstack.mavlink.telemetry import (DEFAULT_RATES, ID_TO_STREAM, Telemetry, command_ack,
                                             statustext)
@@ -19,6 +21,24 @@ HEARTBEAT_FLOOR_S = 1.0          # wall-clock floor: a heartbeat at least this o
 GCS_TYPES = {M.MAV_TYPE_GCS}
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
+
+
+class ParamStorage(Protocol):
+    """The parameter file (the process edge does its I/O)."""
+
+    def save(self) -> str | None:
+        """Write the values in force; returns why it failed, or None."""
+
+    def command(self, op: int) -> Reply:
+        """MAV_CMD_PREFLIGHT_STORAGE param1: 0 read from file, 1 write to file, 2 defaults."""
+
+
+class NoStorage:
+    def save(self) -> str | None:
+        return None
+
+    def command(self, op: int) -> Reply:
+        return Reply(Result.FAILED, "No parameter file: start the flight controller with --params FILE")
 
 
 def setpoint_from_message(m):
@@ -52,7 +72,10 @@ def setpoint_from_message(m):
 
 
 class GcsServer:
-    def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None):
+    def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None,
+                 storage: "ParamStorage | None" = None, log=None):
+        """`storage` does the parameter file's I/O (the process edge's); `log(text)` takes one
+        line for the operator's console."""
         self.core = core
         self.codec = Codec()
         if signing_key is not None:
@@ -61,11 +84,9 @@ class GcsServer:
         self.links = [Link.open(u, DEFAULT_RATES) for u in urls]
         self.params = ParamProtocol(core.params)
         self.commands = cmds.CommandHandler(self)
-        self.mission = None                 # the mission manager, when one is attached
-        self.offboard = None                # the offboard setpoint store, when one is attached
-        self.on_param_storage = None        # callable(op) -> Reply, set by the app (file I/O)
-        self.on_param_changed = None        # callable(), set by the app (persistence)
-        self.on_rejected = None             # callable(type, exc), set by the app (logging)
+        self.mission = MissionProtocol(core, self)
+        self.storage = storage or NoStorage()
+        self.log = log
         self._home_sent_version = -1
         self.rejected = 0
         self._after_ack: list = []          # messages a command asked for, sent after its ACK
@@ -77,17 +98,17 @@ class GcsServer:
     def encode(self, msg) -> bytes:
         return self.codec.encode(msg)
 
-    def broadcast(self, msg, now: float) -> None:
+    def broadcast(self, msg) -> None:
         data = self.encode(msg)
         for link in self.links:
-            link.send(data, now)
+            link.send(data, self.now)
 
     def reply(self, link: Link, addr, msg) -> None:
         link.send_to(addr, self.encode(msg))
 
-    def say(self, event: Event, now: float) -> None:
-        for m in statustext(int(event.severity), event.text):
-            self.broadcast(m, now)
+    def say(self, text: str, severity: Severity = Severity.INFO) -> None:
+        for m in statustext(int(severity), text):
+            self.broadcast(m)
 
     # -- geometry helpers ----------------------------------------------------------------
     def home_amsl(self) -> float:
@@ -107,13 +128,14 @@ class GcsServer:
             for m in self.codec.decode(data):
                 try:
                     self.dispatch(m, link, addr, now)
-                except (ValueError, TypeError, OverflowError, AttributeError, IndexError) as exc:
-                    # A field pymavlink decoded but we cannot use (NaN where an int belongs, ...)
+                except (ValueError, OverflowError) as exc:
+                    # A value pymavlink decoded but we cannot use (NaN or inf where a whole number
+                    # belongs, ...); anything else is a bug and is not hidden here.
                     self.rejected += 1
                     self.reply(link, addr, statustext(int(Severity.WARNING),
                                                       f"Rejected {m.get_type()}: {exc}")[0])
-                    if self.on_rejected is not None:
-                        self.on_rejected(m.get_type(), exc)
+                    if self.log is not None and self.rejected <= 20:
+                        self.log(f"rejected {m.get_type()}: {type(exc).__name__}: {exc}")
 
     def _for_us(self, m) -> bool:
         ts = getattr(m, "target_system", 0)
@@ -135,11 +157,7 @@ class GcsServer:
         if not self._for_us(m):
             return
         if t.startswith("MISSION_"):
-            if self.mission is not None:
-                self.mission.handle(m, link, addr, now)
-            elif t == "MISSION_REQUEST_LIST":
-                self.reply(link, addr, M.MAVLink_mission_count_message(
-                    m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type))
+            self.mission.handle(m, link, addr, now)
             return
         handler = getattr(self, "on_" + t.lower(), None)
         if handler is not None:
@@ -161,17 +179,17 @@ class GcsServer:
         if reply.reason:
             sev = Severity.CRITICAL if reply.result in (Result.DENIED, Result.TEMPORARILY_REJECTED) \
                 else Severity.WARNING
-            self.say(Event(sev, reply.reason), self.now)
+            self.say(reply.reason, sev)
 
     def on_set_mode(self, m, link, addr, now):
         # QGC changes PX4 modes with this message; it has no ACK (the heartbeat confirms).
         if not m.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.say(Event(Severity.WARNING, "SET_MODE ignored: only custom (PX4) modes are supported"), now)
+            self.say("SET_MODE ignored: only custom (PX4) modes are supported", Severity.WARNING)
             return
         main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
         reply = self.commands.set_mode(main, sub)
         if reply.reason:
-            self.say(Event(Severity.CRITICAL, reply.reason), now)
+            self.say(reply.reason, Severity.CRITICAL)
 
     # -- parameters ----------------------------------------------------------------------
     def on_param_request_list(self, m, link, addr, now):
@@ -185,18 +203,18 @@ class GcsServer:
             self.reply(link, addr, statustext(int(Severity.WARNING), err)[0])
 
     def on_param_set(self, m, link, addr, now):
-        msg, err, changed = self.params.set(m.param_id, m.param_value)
-        if not err and self.on_param_changed is not None:
-            self.on_param_changed()                # saved before it is acknowledged
+        msg, err = self.params.set(m.param_id, m.param_value)
+        if not err:
+            why = self.storage.save()              # saved before it is acknowledged
+            if why:
+                self.say(why, Severity.WARNING)
         if msg is not None:
             link.send(self.encode(msg), now)       # broadcast on the link, as the spec asks
         if err:
-            self.say(Event(Severity.WARNING, err), now)
+            self.say(err, Severity.WARNING)
 
     def param_storage(self, op: int) -> Reply:
-        if self.on_param_storage is None:
-            return Reply(Result.FAILED, "Parameter storage is not available")
-        return self.on_param_storage(op)
+        return self.storage.command(op)
 
     # -- requested messages and intervals -----------------------------------------------
     def request_message(self, msg_id: int, link, addr) -> Reply:
@@ -238,20 +256,8 @@ class GcsServer:
                 link.rates[name] = max(link.rates.get(name, 0.0), float(min(m.req_message_rate, 50)))
             link.next_any = 0.0
 
-    # -- missions and offboard (delegated) -----------------------------------------------
-    def mission_start(self, first) -> Reply:
-        if self.mission is None:
-            return Reply(Result.DENIED, "Mission start denied! No valid mission")
-        return self.mission.start(first)
-
-    def mission_set_current(self, seq) -> Reply:
-        if self.mission is None:
-            return Reply(Result.DENIED, "Set current denied: no mission")
-        return self.mission.set_current(seq)
-
+    # -- offboard --------------------------------------------------------------------------
     def on_set_position_target_local_ned(self, m, link, addr, now):
-        if self.offboard is None:
-            return
         if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
             sp, why = None, f"frame {m.coordinate_frame} not supported (use MAV_FRAME_LOCAL_NED)"
         else:
@@ -260,9 +266,9 @@ class GcsServer:
             self.rejected += 1
             if self._last_sp_warning < now - 5.0:
                 self._last_sp_warning = now
-                self.say(Event(Severity.WARNING, f"Offboard setpoint rejected: {why}"), now)
+                self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
             return
-        self.offboard.accept(sp, now, self.core.time_us * 1e-6)
+        self.core.offboard.accept(sp, now, self.core.t)
 
     # -- small services ------------------------------------------------------------------
     def on_ping(self, m, link, addr, now):
@@ -323,9 +329,12 @@ class GcsServer:
             hp = tel.home_position()
             if hp is not None:
                 self._home_sent_version = self.core.commander.home_version
-                self.broadcast(hp, now)
+                self.broadcast(hp)
         for ev in self.core.take_events():
-            self.say(ev, now)
+            if type(ev) is Event:
+                self.say(ev.text, ev.severity)
+            else:
+                self.broadcast(event_message(self.core, ev))
         self.flush_params(now)
 
     def flush_params(self, now: float) -> None:

@@ -6,8 +6,6 @@ force (the old one when a set is refused, with a STATUSTEXT saying why).
 """
 from __future__ import annotations
 
-import math
-
 from flightstack.mavlink.codec import mavlink
 from flightstack.params import ParamRegistry
 
@@ -56,13 +54,14 @@ class ParamProtocol:
         return self.value_msg(self.reg.index(name)), None
 
     def set(self, param_id: str, value: float):
-        """(PARAM_VALUE or None, refusal text or None, changed)."""
+        """(PARAM_VALUE or None, refusal text or None): the value now in force is always sent
+        back, the old one when the set is refused."""
         name = param_id.strip("\x00")
         if name not in self.reg:
-            return None, f"PARAM_SET refused: unknown parameter {name!r}", False
+            return None, f"PARAM_SET refused: unknown parameter {name!r}"
         before = self.reg.get(name)
         why = self.reg.set(name, value if isinstance(value, float) else float("nan"))
         msg = self.value_msg(self.reg.index(name))
         if why:
-            return msg, f"PARAM_SET refused, kept {before:g}: {why}", False
-        return msg, None, self.reg.get(name) != before or math.isclose(before, value)
+            return msg, f"PARAM_SET refused, kept {before:g}: {why}"
+        return msg, None

@@ -8,10 +8,11 @@ from __future__ import annotations
 import math
 import zlib
 
-from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd, quat_to_euler
+from quadcommon.frames import enu_to_ned, flu_to_frd, quat_enu_flu_to_ned_frd, quat_to_euler, yaw_enu_to_ned
 from flightstack.core import FlightCore
 from flightstack.events import Result
 from flightstack.mavlink.codec import mavlink
+from flightstack.mavlink.mission import mission_current
 
 FW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, official release type
 UID = 0x5A1C_1ADC_0000_0001
@@ -52,9 +53,8 @@ class Telemetry:
     """Builds messages from a FlightCore. One instance per process; messages are cached per tick
     so that several links sending the same stream encode it once."""
 
-    def __init__(self, core: FlightCore, mission=None):
+    def __init__(self, core: FlightCore):
         self.core = core
-        self.mission = mission         # the mission manager (for MISSION_CURRENT), if any
         self._builders = {n: getattr(self, "_" + n.lower()) for n in DEFAULT_RATES}
         self._cache_tick = -1
         self._cache: dict[str, list] = {}
@@ -209,18 +209,14 @@ class Telemetry:
             int(b.current_a * 100), int(b.used_mah), -1, int(round(b.remaining * 100)))]
 
     def _mission_current(self):
-        if self.mission is None:
-            mode = 1 if self.core.commander.mode.name == "MISSION" else 2
-            return [mavlink.MAVLink_mission_current_message(0, 65535, mavlink.MISSION_STATE_NO_MISSION, mode)]
-        return [self.mission.current_message()]
+        return [mission_current(self.core)]
 
     def _position_target_local_ned(self):
         ref = self.core.reference
         if ref is None:
             return []
         p, v, a = enu_to_ned(ref.pos_enu_m), enu_to_ned(ref.vel_enu_m_s), enu_to_ned(ref.acc_enu_m_s2)
-        yaw = math.pi / 2.0 - ref.yaw_rad
-        yaw = (yaw + math.pi) % (2.0 * math.pi) - math.pi
+        yaw = yaw_enu_to_ned(ref.yaw_rad)
         return [mavlink.MAVLink_position_target_local_ned_message(
             self.time_boot_ms, mavlink.MAV_FRAME_LOCAL_NED, 0, p[0], p[1], p[2], v[0], v[1], v[2],
             a[0], a[1], a[2], yaw, -ref.yaw_rate_rad_s)]

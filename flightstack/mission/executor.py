@@ -15,8 +15,10 @@ return) fly as waypoints. Pure: time and state come in as arguments. World ENU i
 """
 from __future__ import annotations
 
+import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from enum import Enum
 
 from quadcommon.frames import ned_to_enu, yaw_ned_to_enu
 from quadcommon.geodesy import Home
@@ -24,7 +26,7 @@ from quadcommon import mission as mi
 from flightstack.control.cascade import Reference
 from flightstack.inputs import VehicleState
 from flightstack.mission.spline import TimedSpline
-from flightstack.navigator import Behaviour, LandBehaviour, RtlBehaviour, TakeoffBehaviour
+from flightstack.navigator import Behaviour, LandBehaviour, RtlBehaviour, Status, TakeoffBehaviour
 from flightstack.params import ParamRegistry
 from flightstack.trajectory import Hold, Leg, leg_speed
 
@@ -72,11 +74,38 @@ def to_targets(items, geo_home: Home, home_enu: Vec3) -> list[Target]:
     return out
 
 
+class Phase(Enum):
+    """Where the executor is within the current item."""
+    TAKEOFF = "takeoff"            # a NAV_TAKEOFF item (the inner takeoff behaviour flies it)
+    AUTO_TAKEOFF = "auto-takeoff"  # the takeoff PX4 inserts when a mission starts on the ground
+    LEG = "leg"                    # flying to a waypoint
+    HOLD = "hold"                  # at a waypoint, for its hold time
+    TO_LAND = "to-land"            # flying to a land item's position
+    LAND = "land"                  # landing (inner land behaviour)
+    RTL = "rtl"                    # a return item (inner return behaviour)
+    TO_TIMED = "to-timed"          # flying to the first item of a timed run
+    TIMED = "timed"                # the timed run (steps or spline)
+    DONE = "done"
+
+
+_INNER = (Phase.TAKEOFF, Phase.AUTO_TAKEOFF, Phase.LAND, Phase.RTL)
+
+
+@dataclass
+class TimedRun:
+    """The timed stretch of a mission: its item indices and, once started, their start times."""
+    items: list[int]                 # indices of the timed position items, in order
+    times: list[float] = field(default_factory=list)   # simulated start time of each
+    t0: float = 0.0
+    t_end: float = 0.0
+    next_index: int = 0              # the next item whose start has not been reported yet
+    spline: TimedSpline | None = None
+
+
 class MissionBehaviour(Behaviour):
-    """Flies a mission from item `start_seq`. The mission manager reads `current`, `reached`
-    (new reached items since it last looked) and `complete`."""
+    """Flies a mission from item `start_seq`. The mission store reads `current`, takes
+    `reached` (items reached since it last looked) and `complete`."""
     name = "mission"
-    wants_flight = True
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, targets: list[Target],
                  start_seq: int, trajectory: int, ground_z: float, home: Vec3):
@@ -92,20 +121,16 @@ class MissionBehaviour(Behaviour):
         self.current = start_seq
         self.inner: Behaviour | None = None    # takeoff / land / return, when one is running
         self.traj = Hold(state.pos_enu_m)
-        self.phase = "next"
+        self.phase = Phase.LEG
         self.hold_until = 0.0
-        self.timed = None                      # (first index, last index) of the timed run
-        self.spline: TimedSpline | None = None
-        self.times: list[float] = []
-        self.t0 = None
         self.on_ground = state.pos_enu_m[2] - ground_z < 0.3
-        self._last_ref: Vec3 | None = None
-        if trajectory in (1, 2):
-            self.timed = self._timed_run(start_seq)
+        self.timed = self._timed_run(start_seq) if trajectory in (1, 2) else None
+        self._started = False
         self._advance(t, state, start_seq)
+        self._started = True
 
     # -- planning ------------------------------------------------------------------------
-    def _timed_run(self, start: int):
+    def _timed_run(self, start: int) -> TimedRun | None:
         i = start
         while i < len(self.targets) and self.targets[i].command == mi.NAV_TAKEOFF:
             i += 1
@@ -115,13 +140,23 @@ class MissionBehaviour(Behaviour):
             j += 1
         run = [k for k in range(i, j) if self.targets[k].command != mi.DO_CHANGE_SPEED
                and self.targets[k].pos_enu_m is not None]
-        return (run[0], run[-1], run) if run else None
+        return TimedRun(run) if run else None
 
     def _mark(self, seq: int) -> None:
         self.reached.append(seq)
 
+    def take_reached(self) -> list[int]:
+        out, self.reached = self.reached, []
+        return out
+
+    def _here(self, t: float, state: VehicleState) -> Vec3:
+        """Where the next leg starts: the reference in force now, so the reference stays
+        continuous from one item to the next (the vehicle's position before any was)."""
+        return self._reference(t).pos_enu_m if self._started else state.pos_enu_m
+
     def _advance(self, t: float, state: VehicleState, seq: int) -> None:
         """Start item `seq` (or finish)."""
+        here = self._here(t, state)
         self.inner = None
         while seq < len(self.targets) and self.targets[seq].command == mi.DO_CHANGE_SPEED:
             self.cruise = self.targets[seq].speed
@@ -130,148 +165,134 @@ class MissionBehaviour(Behaviour):
         self.current = seq
         if seq >= len(self.targets):
             self.complete = True
-            self.traj = Hold(self._ref_pos(t, state))
-            self.phase = "done"
+            self.traj = Hold(here)
+            self.phase = Phase.DONE
             return
         tg = self.targets[seq]
         if tg.yaw_rad is not None:
             self.yaw = tg.yaw_rad
-        here = self._ref_pos(t, state)
         if tg.command == mi.NAV_TAKEOFF:
             alt = (tg.pos_enu_m[2] if tg.pos_enu_m is not None else self.ground_z + self.p.get("MIS_TAKEOFF_ALT")) - self.ground_z
-            self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, max(alt, 0.5))
-            self.phase = "takeoff"
+            self._inner(Phase.TAKEOFF, TakeoffBehaviour(t, state, self.p, self.ground_z, max(alt, 0.5)))
         elif tg.command == mi.NAV_LAND:
             if tg.pos_enu_m is not None and math.hypot(tg.pos_enu_m[0] - here[0], tg.pos_enu_m[1] - here[1]) > 0.5:
                 self._leg(t, here, (tg.pos_enu_m[0], tg.pos_enu_m[1], here[2]))
-                self.phase = "to-land"
+                self.phase = Phase.TO_LAND
             else:
-                self.inner = LandBehaviour(t, state, self.p, self.ground_z)
-                self.phase = "land"
+                self._inner(Phase.LAND, LandBehaviour(t, state, self.p, self.ground_z))
         elif tg.command == mi.NAV_RETURN_TO_LAUNCH:
-            self.inner = RtlBehaviour(t, state, self.p, self.home)
-            self.phase = "rtl"
-        elif self.timed is not None and seq == self.timed[0]:
-            self._fly_to_first_timed(t, state, here, tg)
-        else:
-            if self.on_ground and tg.pos_enu_m is not None:
-                # PX4 inserts a takeoff when a mission starts on the ground without one
-                alt = max(tg.pos_enu_m[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
-                self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
-                self.phase = "auto-takeoff"
-                return
-            self._leg(t, here, tg.pos_enu_m if tg.pos_enu_m is not None else here)
-            self.phase = "leg"
-
-    def _fly_to_first_timed(self, t, state, here, tg) -> None:
-        if self.on_ground:
+            self._inner(Phase.RTL, RtlBehaviour(t, state, self.p, self.home))
+        elif self.on_ground and tg.pos_enu_m is not None:
+            # PX4 inserts a takeoff when a mission starts on the ground without one
             alt = max(tg.pos_enu_m[2] - self.ground_z, self.p.get("MIS_TAKEOFF_ALT"))
-            self.inner = TakeoffBehaviour(t, state, self.p, self.ground_z, alt)
-            self.phase = "auto-takeoff"
-            return
-        self._leg(t, here, tg.pos_enu_m)
-        self.phase = "to-timed"
+            self._inner(Phase.AUTO_TAKEOFF, TakeoffBehaviour(t, state, self.p, self.ground_z, alt))
+        else:
+            self._leg(t, here, tg.pos_enu_m if tg.pos_enu_m is not None else here)
+            first_timed = self.timed is not None and seq == self.timed.items[0]
+            self.phase = Phase.TO_TIMED if first_timed else Phase.LEG
+
+    def _inner(self, phase: Phase, b: Behaviour) -> None:
+        self.inner = b
+        self.phase = phase
 
     def _leg(self, t: float, a: Vec3, b: Vec3) -> None:
         v = leg_speed(a, b, self.cruise, self.p.get("MPC_Z_VEL_MAX_UP"), self.p.get("MPC_Z_VEL_MAX_DN"))
         self.traj = Leg(a, b, t, v, self.p.get("MPC_ACC_HOR"))
 
-    def _ref_pos(self, t: float, state: VehicleState) -> Vec3:
-        """Where the next leg starts: the reference last handed out, so the reference stays
-        continuous from one item to the next (the vehicle's position before any was)."""
-        return self._last_ref if self._last_ref is not None else state.pos_enu_m
-
     def _start_timed(self, t: float) -> None:
-        first, last, run = self.timed
-        t0 = max(t, self.p.get("MIS_START_T"))
-        self.t0 = t0
+        run = self.timed
+        run.t0 = max(t, self.p.get("MIS_START_T"))
+        acc = run.t0
         times, pts = [], []
-        acc = t0
-        for k in run:
+        for k in run.items:
             times.append(acc)
             pts.append(self.targets[k].pos_enu_m)
             acc += self.targets[k].hold_s
-        self.times = times
-        self.run = run
-        self.t_end = acc
-        if self.trajectory == 2 and len(run) >= 2:
-            self.spline = TimedSpline(times, pts)
-        self.phase = "timed"
-        self.next_timed = 0
+        run.times = times
+        run.t_end = acc
+        if self.trajectory == 2 and len(run.items) >= 2:
+            run.spline = TimedSpline(times, pts)
+        self.phase = Phase.TIMED
 
     # -- the per-tick reference and the periodic update ----------------------------------
     def reference(self, t: float) -> Reference:
-        ref = self._reference(t)
-        self._last_ref = ref.pos_enu_m
-        return ref
+        return self._reference(t)
 
     def _reference(self, t: float) -> Reference:
         if self.inner is not None:
             return self.inner.reference(t)
-        if self.phase == "timed" and t >= self.t0:
-            if self.spline is not None:
-                p, v, a = self.spline.sample(t)
+        run = self.timed
+        if self.phase is Phase.TIMED and t >= run.t0:
+            if run.spline is not None:
+                p, v, a = run.spline.sample(t)
                 return Reference(p, v, a, self.yaw, 0.0)
-            k = self._timed_index(t)
-            return Reference(self.targets[self.run[k]].pos_enu_m, yaw_rad=self.yaw)
+            k = max(0, bisect.bisect_right(run.times, t) - 1)
+            return Reference(self.targets[run.items[k]].pos_enu_m, yaw_rad=self.yaw)
         s = self.traj.sample(t)
         return Reference(s.pos, s.vel, s.acc, self.yaw, 0.0)
 
-    def _timed_index(self, t: float) -> int:
-        k = 0
-        for i, ti in enumerate(self.times):
-            if t >= ti:
-                k = i
-        return k
+    def wants_flight(self, state: VehicleState) -> bool:
+        return not self.complete
 
-    def update(self, t: float, state: VehicleState) -> str | None:
+    @property
+    def landing(self) -> bool:
+        return self.inner is not None and self.inner.landing
+
+    @property
+    def taking_off(self) -> bool:
+        return self.inner is not None and self.inner.taking_off
+
+    def update(self, t: float, state: VehicleState) -> Status:
         if self.complete:
-            return "done"
-        if self.inner is not None:
-            status = self.inner.update(t, state)
-            if status == "done":                 # a takeoff finished
+            return Status.DONE
+        phase = self.phase
+        if phase in _INNER:
+            if self.inner.update(t, state) is Status.DONE:      # a takeoff finished
                 self.on_ground = False
-                if self.phase == "takeoff":
+                if phase is Phase.TAKEOFF:
                     self._mark(self.current)
                     self._advance(t, state, self.current + 1)
-                else:                            # auto-takeoff before the current item
+                else:                                            # auto-takeoff before the current item
                     self._advance(t, state, self.current)
-            return None
+            return Status.RUNNING
         tg = self.targets[self.current]
-        if self.phase == "leg":
+        if phase is Phase.LEG:
             radius = tg.accept_m if tg.accept_m > 0.0 else self.p.get("NAV_ACC_RAD")
             if self.traj.done(t) and _dist(state.pos_enu_m, tg.pos_enu_m) <= radius:
                 self._mark(self.current)
-                self.phase = "hold"
+                self.phase = Phase.HOLD
                 self.hold_until = t + tg.hold_s
                 self.traj = Hold(tg.pos_enu_m)
-        elif self.phase == "hold":
+        elif phase is Phase.HOLD:
             if t >= self.hold_until:
                 self._advance(t, state, self.current + 1)
-        elif self.phase == "to-land":
+        elif phase is Phase.TO_LAND:
             if self.traj.done(t):
-                self.inner = LandBehaviour(t, state, self.p, self.ground_z)
-                self.phase = "land"
-        elif self.phase == "to-timed":
+                self._inner(Phase.LAND, LandBehaviour(t, state, self.p, self.ground_z))
+        elif phase is Phase.TO_TIMED:
             if self.traj.done(t) and _dist(state.pos_enu_m, tg.pos_enu_m) <= max(SETTLE_RADIUS_M, tg.accept_m):
                 self.traj = Hold(tg.pos_enu_m)
                 self._start_timed(t)
-        elif self.phase == "timed":
-            if t >= self.t0:
-                while self.next_timed < len(self.times) and t >= self.times[self.next_timed]:
-                    seq = self.run[self.next_timed]
-                    # DO_CHANGE_SPEED items inside the run count as reached on the way
-                    for s in range(self.current, seq):
-                        if s not in self.reached:
-                            self._mark(s)
-                    self.current = seq
-                    self._mark(seq)
-                    self.next_timed += 1
-                if t >= self.t_end:
-                    last = self.run[-1]
-                    self.traj = Hold(self.targets[last].pos_enu_m)
-                    self._advance(t, state, last + 1)
-        return None
+        elif phase is Phase.TIMED:
+            self._timed_progress(t, state)
+        return Status.RUNNING
+
+    def _timed_progress(self, t: float, state: VehicleState) -> None:
+        run = self.timed
+        if t < run.t0:
+            return
+        while run.next_index < len(run.times) and t >= run.times[run.next_index]:
+            seq = run.items[run.next_index]
+            # DO_CHANGE_SPEED items inside the run count as reached on the way
+            for s in range(self.current, seq):
+                if s not in self.reached:
+                    self._mark(s)
+            self.current = seq
+            self._mark(seq)
+            run.next_index += 1
+        if t >= run.t_end:
+            last = run.items[-1]
+            self._advance(t, state, last + 1)
 
     def on_touchdown(self) -> None:
         """The commander detected landing during a land or return item: it is reached, and the
@@ -280,6 +301,7 @@ class MissionBehaviour(Behaviour):
                 mi.NAV_LAND, mi.NAV_RETURN_TO_LAUNCH):
             self._mark(self.current)
         self.complete = True
+        self.phase = Phase.DONE
 
 
 def _dist(a: Vec3, b: Vec3) -> float:

@@ -1,0 +1,133 @@
+"""Every failsafe of the vehicle, in one pure module.
+
+`Failsafes.update(facts, situation)` takes the facts (link ages measured at the process edge in
+wall time, the battery, offboard freshness, the mission, estimator and sensor health) and
+returns what to do: a list of `Decision`s, each an optional mode to switch to and a message.
+The commander applies them. Each failsafe acts once when its condition begins (and says so
+again when it clears), and each is configured by its PX4-named parameter:
+
+    GCS heartbeat lost          COM_DL_LOSS_T (s, wall)      NAV_DLL_ACT     0 none, 1 hold, 2 return, 3 land
+    offboard setpoints lost     COM_OF_LOSS_T (s, wall)      COM_OBL_RC_ACT  0/1/5 hold, 3 return, 4 land
+    battery low / critical /    BAT_LOW_THR, BAT_CRIT_THR,   COM_LOW_BAT_ACT 0 warn, 2 land at critical,
+      emergency                 BAT_EMERGEN_THR                              3 return at critical, land at emergency
+    mission replaced in flight  (always)                     hold
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import NamedTuple
+
+from flightstack.events import Severity
+from flightstack.modes import Mode
+from flightstack.params import DLL_ACTIONS, LOW_BAT_ACTIONS, OBL_ACTIONS, ParamRegistry
+
+_MODES = {"hold": Mode.HOLD, "return": Mode.RTL, "land": Mode.LAND}
+
+
+class Failsafe(Enum):
+    GCS_LOSS = "gcs-loss"
+    OFFBOARD_LOSS = "offboard-loss"
+    BATTERY_LOW = "battery-low"
+    BATTERY_CRITICAL = "battery-critical"
+    BATTERY_EMERGENCY = "battery-emergency"
+    MISSION_CHANGED = "mission-changed"
+
+
+@dataclass(frozen=True)
+class Facts:
+    """What the failsafes look at. The link facts are measured at the process edge in wall
+    time; the rest comes from the flight core."""
+    gcs_lost: bool = False
+    offboard_fresh: bool = True
+    battery_remaining: float = 1.0        # state of charge, 0..1
+    mission_replaced: bool = False        # the mission being flown was replaced by an upload
+
+
+class Situation(NamedTuple):
+    """The commander's state the failsafes depend on."""
+    armed: bool
+    flying: bool
+    mode: Mode
+
+
+class Decision(NamedTuple):
+    failsafe: Failsafe
+    mode: Mode | None          # switch to this mode (None: report only)
+    text: str
+    severity: Severity
+
+
+class Failsafes:
+    """Pure: remembers which conditions it has acted on, nothing else."""
+
+    def __init__(self, params: ParamRegistry):
+        self.p = params
+        self.active: set[Failsafe] = set()
+
+    def reset(self) -> None:
+        """A new flight: every failsafe may act again."""
+        self.active.clear()
+
+    def _begin(self, fs: Failsafe) -> bool:
+        if fs in self.active:
+            return False
+        self.active.add(fs)
+        return True
+
+    def update(self, f: Facts, s: Situation) -> list[Decision]:
+        out: list[Decision] = []
+        if not s.armed:
+            return out
+        self._gcs(f, s, out)
+        self._offboard(f, s, out)
+        self._battery(f, s, out)
+        if f.mission_replaced and s.mode is Mode.MISSION:
+            out.append(Decision(Failsafe.MISSION_CHANGED, Mode.HOLD, "Mission changed in flight: holding",
+                                Severity.WARNING))
+        return out
+
+    def _gcs(self, f: Facts, s: Situation, out: list) -> None:
+        fs = Failsafe.GCS_LOSS
+        if not f.gcs_lost:
+            if fs in self.active:
+                self.active.discard(fs)
+                out.append(Decision(fs, None, "GCS connection regained", Severity.INFO))
+            return
+        if not s.flying or not self._begin(fs):
+            return
+        action = DLL_ACTIONS.get(int(self.p.get("NAV_DLL_ACT")))
+        if action is None:
+            out.append(Decision(fs, None, "GCS connection lost (no action: NAV_DLL_ACT = 0)", Severity.WARNING))
+        else:
+            out.append(Decision(fs, _MODES[action], f"Failsafe: GCS connection lost, {action}", Severity.CRITICAL))
+
+    def _offboard(self, f: Facts, s: Situation, out: list) -> None:
+        fs = Failsafe.OFFBOARD_LOSS
+        if f.offboard_fresh or s.mode is not Mode.OFFBOARD:
+            self.active.discard(fs)
+            return
+        if not self._begin(fs):
+            return
+        action = OBL_ACTIONS.get(int(self.p.get("COM_OBL_RC_ACT")), "hold")
+        loss = self.p.get("COM_OF_LOSS_T")
+        out.append(Decision(fs, _MODES[action], f"Failsafe: offboard setpoints lost for {loss:g} s, {action}",
+                            Severity.CRITICAL))
+
+    def _battery(self, f: Facts, s: Situation, out: list) -> None:
+        r = f.battery_remaining
+        pct = f"{r * 100:.0f} % remaining"
+        action = LOW_BAT_ACTIONS.get(int(self.p.get("COM_LOW_BAT_ACT")))
+        if r < self.p.get("BAT_EMERGEN_THR") and self._begin(Failsafe.BATTERY_EMERGENCY):
+            self.active.update((Failsafe.BATTERY_LOW, Failsafe.BATTERY_CRITICAL))
+            mode = Mode.LAND if action is not None and s.flying else None
+            out.append(Decision(Failsafe.BATTERY_EMERGENCY, mode, f"Battery emergency: {pct}, landing"
+                                if mode else f"Battery emergency: {pct}, land now", Severity.EMERGENCY))
+        elif r < self.p.get("BAT_CRIT_THR") and self._begin(Failsafe.BATTERY_CRITICAL):
+            self.active.add(Failsafe.BATTERY_LOW)
+            mode = _MODES[action] if action is not None and s.flying else None
+            out.append(Decision(Failsafe.BATTERY_CRITICAL, mode,
+                                f"Battery critical: {pct}, {action}" if mode else f"Battery critical: {pct}, land now",
+                                Severity.CRITICAL))
+        elif r < self.p.get("BAT_LOW_THR") and self._begin(Failsafe.BATTERY_LOW):
+            out.append(Decision(Failsafe.BATTERY_LOW, None, f"Battery low: {pct}", Severity.WARNING))
