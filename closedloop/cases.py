@@ -59,3 +59,13 @@ CASES = {
     "step": Case("step", step, 15.0, "step", STEP_TIMES_S, DISTURBANCE_T_S),
     "hover": Case("hover", hover, 10.0, "none"),
 }
+
+
+# The controllers every comparison flies: (cascade, position-gain scale). LADRC x1.3 is the
+# baseline that shows how much of SMC&A-LADRC's advantage is gain rather than structure.
+CONTROLLERS = (("smc-aladrc", 1.0), ("ladrc", 1.0), ("ladrc", 1.3), ("pid", 1.0))
+_NAMES = {"smc-aladrc": "SMC&A-LADRC", "ladrc": "LADRC", "pid": "PID"}
+
+
+def label(controller: str, gain_scale: float) -> str:
+    return _NAMES[controller] + ("" if gain_scale == 1.0 else f" x{gain_scale:g}")

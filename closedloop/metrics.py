@@ -28,15 +28,27 @@ def _f(v) -> float | None:
     return None if not math.isfinite(v) else round(v, 6)
 
 
+def error_stats(e: np.ndarray) -> tuple[dict, dict]:
+    """RMSE and maximum absolute error per axis of errors e (n, 3), plus their norms: the
+    RMSE vector's length and the largest error vector's length."""
+    rmse = np.sqrt(np.mean(e * e, axis=0))
+    mx = np.max(np.abs(e), axis=0)
+    r = {a: _f(rmse[i]) for i, a in enumerate(AXES)}
+    m = {a: _f(mx[i]) for i, a in enumerate(AXES)}
+    r["norm"] = _f(np.sqrt(np.sum(rmse * rmse)))
+    m["norm"] = _f(np.max(np.sqrt(np.sum(e * e, axis=1))))
+    return r, m
+
+
 def tracking(tr: Trace, t_from: float = T_FROM_S) -> tuple[dict, dict]:
     m = tr.t > t_from
     if not m.any():
         nan = {a: None for a in AXES}
         return nan, nan
-    e = tr.error[m]
-    rmse = np.sqrt(np.mean(e * e, axis=0))
-    mx = np.max(np.abs(e), axis=0)
-    return ({a: _f(rmse[i]) for i, a in enumerate(AXES)}, {a: _f(mx[i]) for i, a in enumerate(AXES)})
+    r, mx = error_stats(tr.error[m])
+    r.pop("norm")
+    mx.pop("norm")
+    return r, mx
 
 
 def settling_time(t: np.ndarray, x: np.ndarray, target: float, band: float) -> float | None:

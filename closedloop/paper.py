@@ -12,11 +12,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from closedloop.cases import CASES
+from closedloop.cases import CASES, CONTROLLERS, label
 from closedloop.metrics import evaluate
+from closedloop.report import write_report
 from closedloop.runner import Trace, run
 
-CONTROLLERS = (("smc-aladrc", 1.0), ("ladrc", 1.0), ("ladrc", 1.3), ("pid", 1.0))
 PHYSICAL_CASES = ("spiral", "spiral-wind", "step")
 FIGURE_RATE_HZ = 500.0
 
@@ -35,11 +35,6 @@ class RunSpec:
     @property
     def label(self) -> str:
         return label(self.controller, self.gain_scale)
-
-
-def label(controller: str, gain_scale: float) -> str:
-    names = {"smc-aladrc": "SMC&A-LADRC", "ladrc": "LADRC", "pid": "PID"}
-    return names[controller] + ("" if gain_scale == 1.0 else f" x{gain_scale:g}")
 
 
 def protocol(rates=(250.0, 500.0)) -> list[RunSpec]:
@@ -112,7 +107,6 @@ def main(argv: list[str] | None = None) -> int:
     entries = [e for e, _ in results]
     traces = {(s.case, s.mode, s.label): tr for s, (_, tr) in zip(specs, results) if tr is not None}
     (out / "metrics.json").write_text(json.dumps(entries, indent=1))
-    from closedloop.report import write_report
     write_report(out / "report.md", entries)
     figures = []
     if not args.no_plots:

@@ -4,14 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from closedloop.cases import CONTROLLERS as ORDER, label as _label
 from closedloop.metrics import __doc__ as METRIC_DEFINITIONS
-
-ORDER = (("smc-aladrc", 1.0), ("ladrc", 1.0), ("ladrc", 1.3), ("pid", 1.0))
-
-
-def _label(c, s):
-    from closedloop.paper import label
-    return label(c, s)
 
 
 def _find(entries, **kw):

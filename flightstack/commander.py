@@ -72,6 +72,7 @@ class Commander:
         self.events: list[Event] = []
         self.took_off = False           # rose above AIRBORNE_ALT_M in this flight
         self.flight_started = 0         # counts flight starts (the core resets the cascade on each)
+        self.arms = 0                   # counts armings (the core applies arm-time parameters on each)
         self.arm_t = 0.0
         self.touchdown_t: float | None = None
         self._landed_timer = 0.0
@@ -156,6 +157,7 @@ class Commander:
                 self.say(f"Preflight Fail: {r}", Severity.CRITICAL)
             return Reply(Result.DENIED, "Arming denied: " + "; ".join(reasons))
         self.armed = True
+        self.arms += 1
         self.arm_t = t
         self.took_off = False
         self.touchdown_t = None

@@ -59,6 +59,7 @@ class FlightCore:
         self.cascade = Cascade(airframe, cascade_gains(params, base_gains), self.kind, rate_hz)
         self._params_version = params.version
         self._flight_seen = 0
+        self._arms_seen = 0
         self.gps: GpsFix | None = None
         self.time_us = 0
         self.ticks = 0
@@ -128,7 +129,9 @@ class FlightCore:
             self._params_version = p.version
             self.cascade.set_gains(cascade_gains(p, self.base_gains))
             self.battery.configure(p.get("BAT_CAPACITY"), int(p.get("BAT_N_CELLS")))
-        if not self.commander.armed:
+        cmd = self.commander
+        just_armed, self._arms_seen = cmd.arms != self._arms_seen, cmd.arms
+        if not cmd.armed or just_armed:
             kind = cascade_kind(p)
             if kind is not self.kind:
                 self.kind = kind

@@ -57,6 +57,7 @@ class Gcs:
         self.statustexts: list[str] = []
         self._chunks: dict[int, dict[int, str]] = {}
         self.time_boot_ms = 0
+        self.heartbeats_sent = 0
         self._tlog = None
         self._stop = threading.Event()
         self._hb_silent = threading.Event()
@@ -113,6 +114,9 @@ class Gcs:
             try:
                 self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                         mavlink.MAV_STATE_ACTIVE)
+                with self.lock:
+                    self.heartbeats_sent += 1
+                    self.lock.notify_all()
             except Exception:       # a ground station keeps heartbeating whatever one send did
                 pass
             self._stop.wait(1.0)
@@ -193,6 +197,16 @@ class Gcs:
                 if left <= 0:
                     raise TimeoutError(f"no STATUSTEXT with {parts}; got {self.statustexts[-5:]}")
                 self.lock.wait(min(left, 0.1))
+
+    def wait_heartbeats_sent(self, n: int, timeout: float = 10.0) -> None:
+        """Until this client has sent n heartbeats in all (they go out at 1 Hz of wall time)."""
+        deadline = time.monotonic() + timeout
+        with self.lock:
+            while self.heartbeats_sent < n:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"sent {self.heartbeats_sent} heartbeats, not {n}")
+                self.lock.wait(min(left, 0.2))
 
     def wait_heartbeat(self, timeout: float = 30.0):
         return self.wait_for(lambda m: m.get_srcComponent() == 1, "HEARTBEAT", timeout)

@@ -10,7 +10,6 @@ when the mission completed, 1 when it did not (saying why), 2 for a bad file or 
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -20,9 +19,12 @@ from pathlib import Path
 from quadcommon import mission as mi
 from quadcommon.config import ConfigError, load_file
 from quadcommon.frames import ned_to_enu
-from quadcommon.missionfile import describe, load_mission
+from quadcommon.missionfile import describe, find_mission, load_mission
 from groundstation.client import Gcs, mavlink
 from groundstation.launcher import Sitl, SitlConfig, free_udp_port
+from groundstation.flightlog import samples, write_csv
+from groundstation.flightmetrics import metrics
+from groundstation.flightplots import plots
 from groundstation.missionclient import MissionError, upload
 
 PROG = "scripts/fly"
@@ -93,7 +95,10 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
         start = gcs.count
     r = gcs.command(M.MAV_CMD_MISSION_START, 0, len(plan.items) - 1)
     if r != M.MAV_RESULT_ACCEPTED:
-        time.sleep(0.2)
+        try:        # the vehicle says why in a STATUSTEXT that follows the ACK
+            gcs.wait_for(lambda m: True, "STATUSTEXT", timeout=1.0)
+        except TimeoutError:
+            pass
         raise FlightFailed(f"mission start refused ({r}): {'; '.join(gcs.statustexts[-3:])}")
     t_start = gcs.sim_time
     say(f"mission started at t={t_start:.1f} s", quiet)
@@ -143,169 +148,14 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
                 disarmed=not gcs.armed)
 
 
-# -- telemetry and metrics ---------------------------------------------------------------------
-def samples(gcs: Gcs, since: int = 0):
-    """Aligned rows: actual (LOCAL_POSITION_NED) and reference (POSITION_TARGET_LOCAL_NED) at the
-    same simulated times, in ENU, with the latest attitude, LESO estimates and motor outputs."""
-    with gcs.lock:
-        ms = gcs._since(since)
-    ref = {}
-    for m in ms:
-        if m.get_type() == "POSITION_TARGET_LOCAL_NED":
-            ref[m.time_boot_ms] = m
-    rows = []
-    att = leso = motors = None
-    for m in ms:
-        t = m.get_type()
-        if t == "ATTITUDE":
-            att = m
-        elif t == "DEBUG_VECT" and m.name == "LESO_NED":
-            leso = m
-        elif t == "SERVO_OUTPUT_RAW":
-            motors = m
-        elif t == "LOCAL_POSITION_NED":
-            r = ref.get(m.time_boot_ms)
-            pos = ned_to_enu((m.x, m.y, m.z))
-            vel = ned_to_enu((m.vx, m.vy, m.vz))
-            rp = ned_to_enu((r.x, r.y, r.z)) if r is not None else (math.nan,) * 3
-            row = dict(t_s=m.time_boot_ms / 1000.0, x_m=pos[0], y_m=pos[1], z_m=pos[2],
-                       vx_m_s=vel[0], vy_m_s=vel[1], vz_m_s=vel[2],
-                       x_ref_m=rp[0], y_ref_m=rp[1], z_ref_m=rp[2])
-            if att is not None:
-                row.update(roll_deg=math.degrees(att.roll), pitch_deg=math.degrees(att.pitch),
-                           heading_deg=math.degrees(att.yaw) % 360.0)
-            if leso is not None:
-                d = ned_to_enu((leso.x, leso.y, leso.z))
-                row.update(leso_x_m_s2=d[0], leso_y_m_s2=d[1], leso_z_m_s2=d[2])
-            if motors is not None:
-                for i in range(4):
-                    row[f"motor{i + 1}_pwm"] = getattr(motors, f"servo{i + 1}_raw")
-            rows.append(row)
-    return rows
-
-
-def tracking_window(plan, flight: dict, settle_s: float) -> tuple[float, float]:
-    """From the first item after the takeoff (plus settle_s) to the end of the last position
-    item's hold: the part of the flight that tracks the mission's reference."""
-    reached = flight["reached"]
-    items = plan.items
-    pos_items = [k for k, it in enumerate(items) if it.command in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME)]
-    if not pos_items or pos_items[0] not in reached:
-        return flight["t_start"], flight["t_end"]
-    first, last = pos_items[0], pos_items[-1]
-    t0 = reached[first] + settle_s
-    # a spline's reference ends at its last point; what follows is the stop, not tracking
-    hold = 0.0 if plan.trajectory == "timed-spline" else items[last].param1
-    t1 = reached.get(last, flight["t_end"]) + hold
-    return t0, max(t0, t1)
-
-
-def metrics(plan, flight: dict, rows: list, settle_s: float) -> dict:
-    t0, t1 = tracking_window(plan, flight, settle_s)
-    win = [r for r in rows if t0 <= r["t_s"] <= t1 and not math.isnan(r["x_ref_m"])]
-    out = dict(mission=plan.name, source=plan.source, trajectory=plan.trajectory, items=len(plan.items),
-               completed=flight["complete"], disarmed=flight["disarmed"],
-               t_start_s=flight["t_start"], t_end_s=flight["t_end"],
-               reached={str(k): round(v, 3) for k, v in sorted(flight["reached"].items())},
-               window_s=[round(t0, 3), round(t1, 3)], samples=len(win))
-    if win:
-        err = [(r["x_m"] - r["x_ref_m"], r["y_m"] - r["y_ref_m"], r["z_m"] - r["z_ref_m"]) for r in win]
-        n = len(err)
-        rmse = [math.sqrt(sum(e[i] ** 2 for e in err) / n) for i in range(3)]
-        out["rmse_m"] = dict(x=rmse[0], y=rmse[1], z=rmse[2], norm=math.sqrt(sum(v * v for v in rmse)))
-        out["max_err_m"] = dict(x=max(abs(e[0]) for e in err), y=max(abs(e[1]) for e in err),
-                                z=max(abs(e[2]) for e in err),
-                                norm=max(math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) for e in err))
-    if plan.trajectory == "timed-step":
-        out["levels"] = level_metrics(plan, flight, rows)
-    return out
-
-
-def level_metrics(plan, flight, rows) -> list:
-    """For each step level: the largest error over the last 40 % of its hold (settled?)."""
-    out = []
-    reached = flight["reached"]
-    for k, it in enumerate(plan.items):
-        if it.command != mi.NAV_WAYPOINT or k not in reached:
-            continue
-        t_end = reached[k] + it.param1
-        t_from = t_end - 0.4 * it.param1
-        target = ned_to_enu((it.x, it.y, it.z)) if it.frame == mi.FRAME_LOCAL_NED else None
-        win = [r for r in rows if t_from <= r["t_s"] <= t_end]
-        if target is None or not win:
-            continue
-        worst = max(max(abs(r["x_m"] - target[0]), abs(r["y_m"] - target[1]), abs(r["z_m"] - target[2]))
-                    for r in win)
-        out.append(dict(seq=k, target_m=list(target), from_s=round(t_from, 3), to_s=round(t_end, 3),
-                        max_err_m=worst))
-    return out
-
-
-def write_csv(path: Path, rows: list) -> None:
-    if not rows:
-        path.write_text("")
-        return
-    keys = []
-    for r in rows:
-        for k in r:
-            if k not in keys:
-                keys.append(k)
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-
-
-def plots(out: Path, plan, rows: list, m: dict) -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    made = []
-    if not rows:
-        return made
-    t = [r["t_s"] for r in rows]
-    fig = plt.figure(figsize=(6, 5))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot([r["x_ref_m"] for r in rows], [r["y_ref_m"] for r in rows], [r["z_ref_m"] for r in rows],
-            "k--", lw=1, label="reference")
-    ax.plot([r["x_m"] for r in rows], [r["y_m"] for r in rows], [r["z_m"] for r in rows], "tab:red", lw=1,
-            label="flown")
-    ax.set_xlabel("x east (m)"); ax.set_ylabel("y north (m)"); ax.set_zlabel("z up (m)")
-    ax.set_title(f"{plan.name}: trajectory (ENU)")
-    ax.legend(fontsize=8)
-    fig.tight_layout(); fig.savefig(out / "trajectory.png", dpi=110); plt.close(fig)
-    made.append(out / "trajectory.png")
-    fig, axs = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for i, a in enumerate("xyz"):
-        axs[i].plot(t, [r[f"{a}_ref_m"] for r in rows], "k--", lw=1, label="reference")
-        axs[i].plot(t, [r[f"{a}_m"] for r in rows], "tab:red", lw=1, label="flown")
-        axs[i].set_ylabel(f"{a} (m)")
-    axs[3].plot(t, [1000 * math.sqrt((r["x_m"] - r["x_ref_m"]) ** 2 + (r["y_m"] - r["y_ref_m"]) ** 2 +
-                                     (r["z_m"] - r["z_ref_m"]) ** 2) for r in rows], "tab:blue", lw=1)
-    axs[3].set_ylabel("|error| (mm)")
-    for a in axs:
-        a.axvspan(*m["window_s"], color="0.9", zorder=-1)
-    axs[0].legend(fontsize=8); axs[-1].set_xlabel("simulated time (s)")
-    axs[0].set_title(f"{plan.name}: tracking (shaded: the metrics window)")
-    fig.tight_layout(); fig.savefig(out / "tracking.png", dpi=110); plt.close(fig)
-    made.append(out / "tracking.png")
-    if any("leso_x_m_s2" in r for r in rows):
-        fig, ax = plt.subplots(figsize=(8, 3))
-        for a in "xyz":
-            ax.plot(t, [r.get(f"leso_{a}_m_s2", math.nan) for r in rows], lw=1, label=a)
-        ax.set_ylabel("LESO disturbance (m/s²)"); ax.set_xlabel("simulated time (s)"); ax.legend(fontsize=8)
-        fig.tight_layout(); fig.savefig(out / "leso.png", dpi=110); plt.close(fig)
-        made.append(out / "leso.png")
-    return made
-
-
 # -- the command line ------------------------------------------------------------------------
 def parse(argv):
     from quadcommon.cli import Parser, positive_float, speed
     from flightstack.control.cascade import CASCADES
     p = Parser(prog=PROG, description="Fly a mission file (.yaml, .plan, .waypoints) through the "
                "vehicle's MAVLink interface and record what happened.")
-    p.add_argument("mission", help="mission file")
+    p.add_argument("mission", help="mission file (.yaml, .plan, .waypoints) or a built-in mission's name "
+                   "(spiral, spiral-wind, step, hover, square.plan)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--connect", default=None, metavar="URL",
                    help="the vehicle's link, e.g. udpin:127.0.0.1:14540 (the default)")
@@ -328,6 +178,7 @@ def parse(argv):
 def main(argv=None) -> int:
     p, args = parse(sys.argv[1:] if argv is None else argv)
     try:
+        args.mission = str(find_mission(args.mission))
         plan = load_mission(args.mission)
         if plan.has_disturbance:
             from sitl.disturbances import in_file
@@ -367,7 +218,10 @@ def main(argv=None) -> int:
         sys.stderr.write(f"{PROG}: mission failed: {exc}\n")
         code = 1
     finally:
-        time.sleep(0.1)
+        try:        # the telemetry of the last moments (landing, disarm) is still on its way
+            gcs.wait_for(lambda m: True, "HEARTBEAT", timeout=1.5)
+        except TimeoutError:
+            pass
         rows = samples(gcs)
         gcs.close()
         if sitl is not None:

@@ -1,7 +1,9 @@
 """In-process closed-loop flights (no sockets) of the evaluation protocol, asserted on bands.
 
-Bands are stated per airframe and case; each is about twice the figure measured when they were
-set, so they catch regressions without pinning noise. Metrics are those of closedloop.metrics.
+Bands are stated per airframe, case and controller; each is about twice the figure measured
+when it was set (the measured figure is in the comment), so that it catches a regression and
+fails for a known-worse controller (PID's 9.7 mm x RMSE on the calm spiral, its 284 mm in wind).
+Metrics are those of closedloop.metrics (t > 2 s, against the raw reference).
 """
 from functools import lru_cache
 
@@ -27,39 +29,69 @@ def metrics(airframe, controller, case, rate, mode="physical", gain_scale=1.0):
     return evaluate(tr, case, calm)
 
 
-# (airframe, case): RMSE band per axis (m), max-error band (m)
+# (airframe, case, controller): RMSE band per axis (m), max-error band per axis (m).
+# Measured at 500 Hz (250 Hz within 5 %), in mm: RMSE x/y/z; max x/y/z.
 TRACKING_BANDS = {
-    ("iris", "spiral"): ((0.015, 0.015, 0.015), 0.10),
-    ("iris", "spiral-wind"): ((0.050, 0.050, 0.020), 0.20),
-    ("paper", "spiral"): ((0.025, 0.025, 0.100), 0.80),   # catches up with the 1.8 m offset by 3 s
-    ("paper", "spiral-wind"): ((0.070, 0.070, 0.100), 0.80),
-    ("paper", "spiral-wind-noyaw"): ((0.070, 0.070, 0.100), 0.80),
+    # 2.5/0.7/4.1; 18/6/51
+    ("iris", "spiral", "smc-aladrc"): ((0.006, 0.0015, 0.009), (0.040, 0.012, 0.105)),
+    # 3.1/0.9/3.7; 22/8/48
+    ("iris", "spiral", "ladrc"): ((0.007, 0.002, 0.008), (0.045, 0.016, 0.100)),
+    # 23.6/19.8/6.2; 49/35/58
+    ("iris", "spiral-wind", "smc-aladrc"): ((0.045, 0.040, 0.013), (0.100, 0.075, 0.120)),
+    # 30.5/25.5/6.5; 64/46/54
+    ("iris", "spiral-wind", "ladrc"): ((0.060, 0.050, 0.013), (0.130, 0.095, 0.110)),
+    # the paper airframe catches up with the spiral's 1.8 m offset by about 3 s: hence max z.
+    # 10.4/0.7/69.0; 103/4/623
+    ("paper", "spiral", "smc-aladrc"): ((0.021, 0.0015, 0.140), (0.21, 0.008, 1.25)),
+    ("paper", "spiral", "ladrc"): ((0.021, 0.002, 0.140), (0.21, 0.010, 1.25)),
+    # 34.8/28.1/70.3; 97/50/630
+    ("paper", "spiral-wind", "smc-aladrc"): ((0.070, 0.056, 0.140), (0.20, 0.10, 1.26)),
+    # 43.3/35.8/70.5; 93/64/631
+    ("paper", "spiral-wind", "ladrc"): ((0.087, 0.072, 0.141), (0.19, 0.13, 1.26)),
+    # 34.3/27.5/70.2; 97/50/630 and 43.7/35.3/70.5; 93/64/631
+    ("paper", "spiral-wind-noyaw", "smc-aladrc"): ((0.069, 0.055, 0.140), (0.20, 0.10, 1.26)),
+    ("paper", "spiral-wind-noyaw", "ladrc"): ((0.087, 0.071, 0.141), (0.19, 0.13, 1.26)),
 }
 
 
 @pytest.mark.parametrize("rate", RATES)
-@pytest.mark.parametrize("controller", CTLS)
-@pytest.mark.parametrize("airframe,case", sorted(TRACKING_BANDS))
+@pytest.mark.parametrize("airframe,case,controller", sorted(TRACKING_BANDS))
 def test_tracking_within_bands(airframe, case, controller, rate):
     m = metrics(airframe, controller, case, rate)
     assert not m["diverged"]
-    rmse_band, max_band = TRACKING_BANDS[(airframe, case)]
-    for axis, band in zip("xyz", rmse_band):
+    rmse_band, max_band = TRACKING_BANDS[(airframe, case, controller)]
+    for axis, band, mband in zip("xyz", rmse_band, max_band):
         assert m["rmse_m"][axis] < band, (axis, m["rmse_m"])
-        assert m["max_err_m"][axis] < max_band, (axis, m["max_err_m"])
+        assert m["max_err_m"][axis] < mband, (axis, m["max_err_m"])
 
 
-# airframe: first-step 2 % settling (s), overshoot (%), disturbance peak x (m), recovery (s)
-STEP_BANDS = {"iris": (3.0, 5.0, 0.12, 2.5), "paper": (4.5, 5.0, None, None)}
+def test_the_spiral_band_fails_for_pid():
+    """The SMC&A-LADRC band tells it from PID (9.7 mm x RMSE)."""
+    rmse_band = TRACKING_BANDS[("iris", "spiral", "smc-aladrc")][0]
+    pid = metrics("iris", "pid", "spiral", 500.0)["rmse_m"]
+    assert pid["x"] > rmse_band[0], pid
+
+
+# (airframe, controller): first-step 2 % settling (s), overshoot (%), second level within 5 cm
+# (s), disturbance peak x (m), recovery (s). Measured (500 Hz; 250 Hz alike):
+#   iris smc-aladrc  2.27 s, 0.12 % (z), 2.07 s, 79 mm, 0.74 s
+#   iris ladrc       2.40 s, 0.44 % (z), 2.22 s, 91 mm, 1.06 s
+#   paper smc-aladrc 3.10 s, 0.34 % (z), 2.52 s, 222 mm, 2.79 s
+#   paper ladrc      3.10 s, 0.27 % (z), 2.61 s, 230 mm, 2.92 s
+STEP_BANDS = {
+    ("iris", "smc-aladrc"): (2.9, 0.35, 2.8, 0.12, 1.6),
+    ("iris", "ladrc"): (3.0, 1.3, 3.0, 0.14, 2.2),
+    ("paper", "smc-aladrc"): (4.0, 1.0, 3.5, 0.45, 5.0),
+    ("paper", "ladrc"): (4.0, 0.8, 3.5, 0.46, 5.0),
+}
 
 
 @pytest.mark.parametrize("rate", RATES)
-@pytest.mark.parametrize("controller", CTLS)
-@pytest.mark.parametrize("airframe", sorted(STEP_BANDS))
+@pytest.mark.parametrize("airframe,controller", sorted(STEP_BANDS))
 def test_steps_settle_within_bands(airframe, controller, rate):
     m = metrics(airframe, controller, "step", rate)
     assert not m["diverged"]
-    settle, overshoot, dev, recover = STEP_BANDS[airframe]
+    settle, overshoot, second, dev, recover = STEP_BANDS[(airframe, controller)]
     first = [s for s in m["steps"] if s["t"] == 0.0]
     assert len(first) == 3
     for s in first:
@@ -68,11 +100,15 @@ def test_steps_settle_within_bands(airframe, controller, rate):
     # the second level (0.2 m from 5 s) is reached and held within 5 cm before the next step
     for s in m["steps"]:
         if s["t"] == 5.0:
-            assert s["settle_5cm_s"] is not None and s["settle_5cm_s"] < 5.0, s
-    if dev is not None:
-        assert m["disturbance"]["peak_dev_m"]["x"] < dev
-        assert m["disturbance"]["recover_5cm_s"] is not None
-        assert m["disturbance"]["recover_5cm_s"] < recover
+            assert s["settle_5cm_s"] is not None and s["settle_5cm_s"] < second, s
+    assert m["disturbance"]["peak_dev_m"]["x"] < dev
+    assert m["disturbance"]["recover_5cm_s"] is not None
+    assert m["disturbance"]["recover_5cm_s"] < recover
+
+
+def test_pid_fails_the_disturbance_band():
+    m = metrics("iris", "pid", "step", 500.0)
+    assert m["disturbance"]["peak_dev_m"]["x"] > STEP_BANDS[("iris", "smc-aladrc")][3]
 
 
 def test_smc_aladrc_beats_ladrc_and_pid_in_wind():

@@ -186,3 +186,29 @@ def test_live_gain_change_has_no_bump():
     assert [ch.leso.z3 for ch in c.pos_channels + c.att_channels] == z
     after = c.update(m, ref)
     assert max(abs(a - b) for a, b in zip(after, before)) < 0.05
+
+
+def test_the_actuator_model_is_the_plant_motor_model():
+    """The flight controller's ActuatorModel (one 2 ms control step) and the plant's MotorBank
+    (two 1 ms physics steps) are deliberate twins: the mean thrust over each control interval and
+    the state at its end agree to rounding, for random commands, so the LESOs are fed what the
+    plant really realises."""
+    from flightstack.control.mixer import ActuatorModel
+    from sitl.motors import MotorBank
+    af = IRIS
+    fc = ActuatorModel(af, 0.002)
+    plant = MotorBank(af, 0.001)
+    rng = random.Random(5)
+    t0 = af.hover_thrust_n
+    fc.reset([t0] * 4)
+    plant.reset(t0)
+    for _ in range(2000):
+        cmd = [rng.random() for _ in range(4)]
+        mean_fc = fc.apply([u * af.thrust_max_n for u in cmd])
+        means = []
+        for _ in range(2):
+            plant.step(cmd)
+            means.append(list(plant.mean_n))
+        mean_plant = [0.5 * (a + b) for a, b in zip(*means)]
+        assert mean_fc == pytest.approx(mean_plant, abs=1e-9)
+        assert fc.thrust_n == pytest.approx(plant.thrust_n, abs=1e-9)

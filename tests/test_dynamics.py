@@ -96,8 +96,11 @@ def test_motor_lag_matches_exponential():
         m.step([1.0] * 4)
     want = af.thrust_max_n * (1.0 - math.exp(-10 * h / af.motor_tau_up_s))
     assert abs(m.thrust_n[0] - want) < 1e-12
-    m.step([2.0, -1.0, 0.5, 0.5])     # clipped to [0, 1]
-    assert m.thrust_n[0] <= af.thrust_max_n and m.thrust_n[1] >= 0.0
+    for _ in range(1000):             # 1 s: the lag has settled to the clipped command
+        m.step([2.0, -1.0, 0.5, 0.5])
+    assert m.thrust_n[0] == pytest.approx(af.thrust_max_n, abs=1e-9)
+    assert m.thrust_n[1] == pytest.approx(0.0, abs=1e-9)
+    assert m.thrust_n[2] == pytest.approx(0.5 * af.thrust_max_n, abs=1e-9)
 
 
 def test_lag_factors_compose_over_steps():

@@ -1,11 +1,31 @@
-"""Layers point one way: flightstack never imports sitl and sitl never imports flightstack; the
-pure layers import neither pymavlink nor socket (STYLE.md principle 7)."""
+"""Layers point one way (STYLE.md principle 7): flightstack never imports sitl and sitl never
+imports flightstack; only the MAVLink edge imports pymavlink; and every module that is not a
+process edge is pure: no pymavlink, no sockets, no clock. The edges are listed here by name, so
+a new module is pure unless someone says otherwise."""
 import ast
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+TRANSPORT = {"pymavlink", "socket", "select", "selectors", "asyncio", "time", "subprocess", "signal"}
+
+# The process edges: the only modules of the vehicle and plant packages that may do I/O or
+# read the wall clock, each for the reason given.
+EDGES = {
+    "flightstack/__main__.py": "command line",
+    "flightstack/app.py": "the process: select loop, signals, wall-clock link timers",
+    "flightstack/simport.py": "the sim link's socket and its loss timer",
+    "flightstack/paramfile.py": "the parameter file",
+    "flightstack/mavlink/": "the MAVLink edge: links, codec, GCS protocol",
+    "sitl/__main__.py": "command line",
+    "sitl/app.py": "the plant process: socket, signals, link timers",
+    "sitl/pacing.py": "wall-clock pacing (clock and select injectable)",
+    "sitl/simlink.py": "the sim link's codec",
+    "quadcommon/cli.py": "command-line helpers",
+}
+# Of those, the ones that may import pymavlink (the MAVLink edge).
+PYMAVLINK = ("flightstack/mavlink/", "sitl/simlink.py")
 
 
 def imports_of(path: Path) -> set[str]:
@@ -23,24 +43,39 @@ def files(pkg: str):
     return sorted((ROOT / pkg).rglob("*.py"))
 
 
+def rel(p: Path) -> str:
+    return str(p.relative_to(ROOT))
+
+
+def is_edge(path: str, edges) -> bool:
+    return any(path == e or (e.endswith("/") and path.startswith(e)) for e in edges)
+
+
 @pytest.mark.parametrize("pkg,forbidden", [("flightstack", "sitl"), ("sitl", "flightstack"),
                                            ("quadcommon", "flightstack"), ("quadcommon", "sitl")])
 def test_packages_do_not_import_each_other(pkg, forbidden):
-    bad = [str(p.relative_to(ROOT)) for p in files(pkg) if imports_of(p) & {forbidden, "closedloop"}]
-    assert not bad, f"{pkg} imports {forbidden} or closedloop: {bad}"
+    bad = [rel(p) for p in files(pkg) if imports_of(p) & {forbidden, "closedloop", "groundstation"}]
+    assert not bad, f"{pkg} imports {forbidden}, closedloop or groundstation: {bad}"
 
 
-PURE = ["flightstack/control", "flightstack/mission", "flightstack/commander.py", "flightstack/navigator.py",
-        "flightstack/core.py", "flightstack/params.py", "flightstack/offboard.py", "flightstack/estimator.py", "flightstack/inputs.py",
-        "sitl/dynamics.py", "sitl/motors.py", "sitl/plant.py", "sitl/sensors.py",
-        "sitl/disturbances.py", "quadcommon"]
+def test_the_edges_listed_exist():
+    for e in EDGES:
+        assert (ROOT / e).exists(), e
 
 
-@pytest.mark.parametrize("where", PURE)
-def test_pure_layers_import_no_transport(where):
-    path = ROOT / where
-    paths = sorted(path.rglob("*.py")) if path.is_dir() else [path]
-    assert paths
-    for p in paths:
-        bad = imports_of(p) & {"pymavlink", "socket", "select", "selectors", "asyncio", "time"}
-        assert not bad, f"{p.relative_to(ROOT)} imports {bad}"
+@pytest.mark.parametrize("pkg", ["flightstack", "sitl", "quadcommon"])
+def test_every_module_but_the_edges_is_pure(pkg):
+    checked = 0
+    for p in files(pkg):
+        if is_edge(rel(p), EDGES):
+            continue
+        bad = imports_of(p) & TRANSPORT
+        assert not bad, f"{rel(p)} imports {bad}: make it pure, or list it in EDGES with a reason"
+        checked += 1
+    assert checked > 3
+
+
+def test_only_the_mavlink_edge_imports_pymavlink():
+    users = {rel(p) for pkg in ("flightstack", "sitl", "quadcommon", "closedloop")
+             for p in files(pkg) if "pymavlink" in imports_of(p)}
+    assert users and all(is_edge(u, PYMAVLINK) for u in users), sorted(users)

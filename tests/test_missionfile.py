@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from quadcommon.frames import yaw_enu_to_ned
+
 from closedloop import cases
 from quadcommon.config import ConfigError, load_file
 from quadcommon.geodesy import DEFAULT_HOME, Home
@@ -84,7 +86,8 @@ def test_spiral_is_eq37_sampled_every_half_second():
         assert it.x == pytest.approx(n, abs=5e-5) and it.y == pytest.approx(e, abs=5e-5)
         assert it.z == pytest.approx(-u, abs=5e-5)
         assert it.param1 == (2.0 if k == 40 else 0.5)
-    assert math.degrees(cases.YAW_60) == pytest.approx(60.0)
+    # the file's heading is the case's ENU yaw through the one frame module
+    assert points[0].param4 == pytest.approx(math.degrees(yaw_enu_to_ned(cases.YAW_60)), abs=1e-9)
     # pinned: t = 0 is ENU (0.8, 0, 1.8); t = 20 s is ENU (0.8 cos 12, 0.5 sin 6, 17.8)
     assert (points[0].x, points[0].y, points[0].z) == (0.0, 0.8, -1.8)
     assert (points[40].x, points[40].y, points[40].z) == (-0.1397, 0.6751, -17.8)

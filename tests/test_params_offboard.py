@@ -66,6 +66,8 @@ def test_set_read_back_and_refusals(pair):
     n = g.count
     g.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
     g.wait_text("NO_SUCH_PARAM")
+    g.wait_sim(0.5)
+    assert not [m for m in g._since(n) if m.get_type() == "PARAM_VALUE" and m.param_id == "NO_SUCH_PARAM"]
 
 
 def test_values_persist_across_restart(pair_factory, tmp_path):
@@ -97,6 +99,7 @@ class Offboard:
     def __init__(self, g: Gcs, target):
         self.g, self.target = g, list(target)
         self.stop = threading.Event()
+        self.sent = threading.Event()       # the first setpoint is out
         self.th = threading.Thread(target=self._run, daemon=True)
         self.th.start()
 
@@ -104,6 +107,7 @@ class Offboard:
         while not self.stop.is_set():
             self.g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000,
                                                           *self.target, 0, 0, 0, 0, 0, 0, 0, 0)
+            self.sent.set()
             time.sleep(0.05)
 
     def close(self):
@@ -125,15 +129,16 @@ def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
     takeoff_and_wait(g)
     sp = Offboard(g, g.position_ned())
     try:
-        time.sleep(0.3)
-        assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
+        assert sp.sent.wait(5.0)
+        assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED   # freshness is current at once
         fast = _jump_time(g, sp, 6.0)
         g.wait_sim(4.0)
         n = g.count
         # Table 2's r: the east channel's pre-filter acceleration bound, 2 -> 0.3 m/s^2
         assert math.isclose(g.param_set("ADRC_X_TDR", 0.3), 0.3, rel_tol=1e-6)
-        alts = [m.z for m in g._since(n) + g.collect("LOCAL_POSITION_NED", 2.0) if m.get_type() == "LOCAL_POSITION_NED"]
-        assert max(abs(-z - 2.5) for z in alts) < 0.05          # no bump
+        east = [m.y for m in g._since(n) + g.collect("LOCAL_POSITION_NED", 2.0) if m.get_type() == "LOCAL_POSITION_NED"]
+        # no bump in the channel whose gain changed (measured: under 1 mm)
+        assert max(abs(y - sp.target[1]) for y in east) < 0.005, max(abs(y - sp.target[1]) for y in east)
         slow = _jump_time(g, sp, -6.0)
     finally:
         sp.close()
@@ -144,19 +149,10 @@ def test_offboard_needs_fresh_setpoints_tracks_them_and_holds_on_loss(pair):
     g = pair.gcs
     takeoff_and_wait(g)
     assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
-    target = [3.0, -2.0, -4.0]                           # NED
-    stop = threading.Event()
-
-    def stream():
-        while not stop.is_set():
-            g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000,
-                                                     *target, 0, 0, 0, 0, 0, 0, 0, 0)
-            time.sleep(0.05)                            # 20 Hz of wall time, like MAVSDK
-
-    th = threading.Thread(target=stream, daemon=True)
-    th.start()
+    sp = Offboard(g, [3.0, -2.0, -4.0])                 # NED, at 20 Hz of wall time like MAVSDK
+    target = sp.target
     try:
-        time.sleep(0.3)
+        assert sp.sent.wait(5.0)
         assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
         g.wait_for(lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, "LOCAL_POSITION_NED", timeout=30)
         ptn = g.wait_for(lambda m: True, "POSITION_TARGET_LOCAL_NED", timeout=5)
@@ -164,8 +160,7 @@ def test_offboard_needs_fresh_setpoints_tracks_them_and_holds_on_loss(pair):
         target[1] = 2.0                                  # the stream moves: the vehicle follows
         g.wait_for(lambda m: math.dist((m.x, m.y, m.z), target) < 0.05, "LOCAL_POSITION_NED", timeout=30)
     finally:
-        stop.set()
-        th.join()
+        sp.close()
     g.wait_text("offboard setpoints lost")
     g.wait_for(lambda m: m.custom_mode == (4 << 16) | (3 << 24), "HEARTBEAT", timeout=5)
     held = g.position_ned()

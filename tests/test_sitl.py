@@ -119,7 +119,7 @@ def test_rtl_from_a_displaced_position(pair):
     g.wait_for(lambda m: abs(m.x - 20.0) < 0.3 and abs(m.y - 15.0) < 0.3 and abs(m.z + 5.0) < 0.3,
                "LOCAL_POSITION_NED", timeout=60)
     assert g.rtl() == M.MAV_RESULT_ACCEPTED
-    assert g.mode == "RTL" or g.wait_for(lambda m: True, "HEARTBEAT", timeout=5)
+    g.wait_for(lambda m: m.custom_mode == (4 << 16) | (5 << 24), "HEARTBEAT", timeout=5)   # Return
     g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=120)
     x, y, z = g.position_ned()
     assert math.hypot(x, y) < 0.3 and abs(z) < 0.05
@@ -305,7 +305,7 @@ def test_gcs_heartbeat_loss_while_armed_triggers_the_configured_action(pair):
     assert g.param_set("COM_DL_LOSS_T", 1.5) == 1.5            # wall seconds, measured at the edge
     assert g.param_set("NAV_DLL_ACT", 3) == 3                   # land
     takeoff_and_wait(g)
-    time.sleep(2.5)           # GCS heartbeats are 1 Hz of wall time: let the vehicle hear some
+    g.wait_heartbeats_sent(g.heartbeats_sent + 2)   # 1 Hz of wall time: the vehicle has heard us
     g.stop_heartbeats()
     g.wait_text("GCS connection lost", timeout=10)
     g.wait_for(lambda m: m.custom_mode == (4 << 16) | (6 << 24), "HEARTBEAT", timeout=5)   # Land

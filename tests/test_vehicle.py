@@ -36,10 +36,10 @@ def watch(v, seconds, f):
     return np.array(out)
 
 
-def test_takeoff_then_hold_within_10_cm_for_5_s():
+def test_takeoff_then_hold_within_12_mm_for_5_s():
     v, c = armed_and_airborne()
-    z = watch(v, 5.0, lambda v: v.pos[2])
-    assert np.all(np.abs(z - 2.5) < 0.1), (z.min(), z.max())
+    z = watch(v, 5.0, lambda v: v.pos[2])            # the plant's true altitude
+    assert np.all(np.abs(z - 2.5) < 0.012), (z.min(), z.max())     # measured: 4.3 mm
     assert c.landed.name == "IN_AIR"
 
 
@@ -200,7 +200,7 @@ def test_a_non_finite_controller_output_never_reaches_the_motors():
     assert v.core.nonfinite_count == 3
     assert any("not finite" in e.text for e in v.events)
     z = watch(v, 3.0, lambda v: v.pos[2])
-    assert np.all(np.abs(z - 2.5) < 0.1)
+    assert np.all(np.abs(z - 2.5) < 0.012)           # measured: 4.6 mm after the three resets
 
 
 def test_scheduler_rates_must_divide_the_tick():
@@ -213,3 +213,21 @@ def test_scheduler_rates_must_divide_the_tick():
     assert due == [True] + [False] * 9 + [True] + [False] * 9
     with pytest.raises(RateError, match="not an integer divisor"):
         Scheduler(500.0, {"navigator": 30.0})
+
+
+def test_a_cascade_change_while_armed_is_applied_at_the_next_arming():
+    """MC_CASCADE set in flight reads back at once but the cascade in force is kept until the
+    vehicle is next armed (it was lost for good: the change was marked handled while armed)."""
+    v, c = armed_and_airborne()
+    assert v.params.set("MC_CASCADE", 2) is None                 # pid
+    v.run_for(1.0)
+    assert v.core.kind.value == "smc-aladrc"                     # not in flight
+    assert c.set_mode(v.t, v.core.state, Mode.LAND).ok
+    assert v.run_for(40.0, until=lambda v: not c.armed)
+    assert c.arm(v.t, v.core.state, v.core.readiness()).ok
+    v.run_for(0.1)
+    assert v.core.kind.value == "pid"
+    assert type(v.core.cascade.pos_channels[0]).__name__ == "PidChannel"
+    assert c.takeoff(v.t, v.core.state, 2.0).ok
+    assert v.run_for(20.0, until=lambda v: c.mode == Mode.HOLD)
+    assert abs(v.pos[2] - 2.0) < 0.15                             # and it flies

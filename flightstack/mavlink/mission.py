@@ -144,7 +144,7 @@ class MissionProtocol:
     def _live(self, now: float) -> Transfer | None:
         """The transfer in progress, after discarding it if its sender went silent."""
         tr = self.transfer
-        if tr is not None and now - tr.last_heard > SILENCE_TIMEOUT_S:
+        if tr is not None and now - tr.last_heard >= SILENCE_TIMEOUT_S:
             self.transfer = None
             self.cancelled += 1
             self._ack(tr.link, tr.addr, (tr.system, tr.component), M.MAV_MISSION_OPERATION_CANCELLED)

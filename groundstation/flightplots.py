@@ -1,0 +1,48 @@
+"""The plots of a flown mission: trajectory, tracking, and the LESO's disturbance estimates."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+
+def plots(out: Path, plan, rows: list, m: dict) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    made = []
+    if not rows:
+        return made
+    t = [r["t_s"] for r in rows]
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot([r["x_ref_m"] for r in rows], [r["y_ref_m"] for r in rows], [r["z_ref_m"] for r in rows],
+            "k--", lw=1, label="reference")
+    ax.plot([r["x_m"] for r in rows], [r["y_m"] for r in rows], [r["z_m"] for r in rows], "tab:red", lw=1,
+            label="flown")
+    ax.set_xlabel("x east (m)"); ax.set_ylabel("y north (m)"); ax.set_zlabel("z up (m)")
+    ax.set_title(f"{plan.name}: trajectory (ENU)")
+    ax.legend(fontsize=8)
+    fig.tight_layout(); fig.savefig(out / "trajectory.png", dpi=110); plt.close(fig)
+    made.append(out / "trajectory.png")
+    fig, axs = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    for i, a in enumerate("xyz"):
+        axs[i].plot(t, [r[f"{a}_ref_m"] for r in rows], "k--", lw=1, label="reference")
+        axs[i].plot(t, [r[f"{a}_m"] for r in rows], "tab:red", lw=1, label="flown")
+        axs[i].set_ylabel(f"{a} (m)")
+    axs[3].plot(t, [1000 * math.sqrt((r["x_m"] - r["x_ref_m"]) ** 2 + (r["y_m"] - r["y_ref_m"]) ** 2 +
+                                     (r["z_m"] - r["z_ref_m"]) ** 2) for r in rows], "tab:blue", lw=1)
+    axs[3].set_ylabel("|error| (mm)")
+    for a in axs:
+        a.axvspan(*m["window_s"], color="0.9", zorder=-1)
+    axs[0].legend(fontsize=8); axs[-1].set_xlabel("simulated time (s)")
+    axs[0].set_title(f"{plan.name}: tracking (shaded: the metrics window)")
+    fig.tight_layout(); fig.savefig(out / "tracking.png", dpi=110); plt.close(fig)
+    made.append(out / "tracking.png")
+    if any("leso_x_m_s2" in r for r in rows):
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for a in "xyz":
+            ax.plot(t, [r.get(f"leso_{a}_m_s2", math.nan) for r in rows], lw=1, label=a)
+        ax.set_ylabel("LESO disturbance (m/s²)"); ax.set_xlabel("simulated time (s)"); ax.legend(fontsize=8)
+        fig.tight_layout(); fig.savefig(out / "leso.png", dpi=110); plt.close(fig)
+        made.append(out / "leso.png")
+    return made
