@@ -36,11 +36,27 @@ PURE = ["flightstack/control", "flightstack/mission", "flightstack/commander.py"
         "sitl/disturbances.py", "quadcommon"]
 
 
+# The one module of a pure layer that may import pymavlink: the sim link's fast codec, which
+# both processes share and which derives its tables from pymavlink's generated classes. It
+# does no I/O, so socket and the rest stay forbidden to it as well.
+PYMAVLINK_ALLOWED = {"quadcommon/fastmav.py"}
+
+
 @pytest.mark.parametrize("where", PURE)
 def test_pure_layers_import_no_transport(where):
     path = ROOT / where
     paths = sorted(path.rglob("*.py")) if path.is_dir() else [path]
     assert paths
     for p in paths:
-        bad = imports_of(p) & {"pymavlink", "socket", "select", "selectors", "asyncio", "time"}
-        assert not bad, f"{p.relative_to(ROOT)} imports {bad}"
+        rel = str(p.relative_to(ROOT))
+        forbidden = {"pymavlink", "socket", "select", "selectors", "asyncio", "time"}
+        if rel in PYMAVLINK_ALLOWED:
+            forbidden.discard("pymavlink")
+        bad = imports_of(p) & forbidden
+        assert not bad, f"{rel} imports {bad}"
+
+
+def test_the_pymavlink_exceptions_exist():
+    """An exception for a file that is gone would quietly allow a new one of the same name."""
+    for rel in PYMAVLINK_ALLOWED:
+        assert (ROOT / rel).is_file(), rel
