@@ -1,5 +1,7 @@
 """The sim link's codec (docs/sim-link.md): plant samples -> MAVLink datagrams, datagrams -> typed
 values. The only module of `sitl` that imports pymavlink; it does no I/O and reads no clock.
+Frames are packed and parsed by `quadcommon.fastmav` (derived from pymavlink, 3 to 6 times
+faster); whatever its fast path does not take is pymavlink's to judge.
 
 Outgoing: `Encoder.step()` packs one step's datagram (HIL_GPS when due, HIL_STATE_QUATERNION,
 LOCAL_POSITION_NED, HIL_SENSOR, in that order) and `Encoder.command_ack()` the handshake answer.
@@ -16,11 +18,10 @@ import math
 from typing import NamedTuple
 
 # The v20 dialect module packs MAVLink 2 whatever MAVLINK20 says (that variable only steers
-# mavutil, which we avoid: it costs about 30 us more per message). pymavlink computes its CRCs
-# with the `fastcrc` package when installed; without it one step's packing and parsing cost
-# about 40 us more here.
+# mavutil, which we avoid: it costs about 30 us more per message).
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadcommon.fastmav import FastDecoder, FastEncoder, Frame, Truncated, frame_of
 from sitl.sensors import GpsSample, InertialSample, TruthSample
 
 PLANT_SYSTEM_ID = 1
@@ -31,6 +32,15 @@ CONTROL_TOLERANCE = 1e-6                # controls may leave [0, 1] by this much
 MOTORS = 4
 
 MSG_ID_HIL_SENSOR = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
+_HIL_GPS = mavlink.MAVLINK_MSG_ID_HIL_GPS
+_HIL_STATE_QUATERNION = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_HIL_ACTUATOR_CONTROLS = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
+_OUTGOING = (_HIL_GPS, _HIL_STATE_QUATERNION, _LOCAL_POSITION_NED, MSG_ID_HIL_SENSOR, _COMMAND_ACK)
+_INCOMING = (_HIL_ACTUATOR_CONTROLS, _HEARTBEAT, _COMMAND_LONG)
 CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 RESULT_ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 RESULT_DENIED = mavlink.MAV_RESULT_DENIED
@@ -78,55 +88,41 @@ REJECT_KINDS = (UNDECODABLE, UNEXPECTED, INVALID)
 
 
 class Decoder:
-    """Decodes datagrams from the flight controller with one pymavlink MAVLink parser."""
+    """Decodes datagrams from the flight controller: the fast path for the three messages it
+    may send, one pymavlink parser (robust parsing) for anything else."""
 
     def __init__(self):
-        self._mav = mavlink.MAVLink(None, PLANT_SYSTEM_ID, PLANT_COMPONENT_ID)
-        # Robust parsing returns bad bytes as MAVLink_bad_data instead of raising.
-        self._mav.robust_parsing = True
-
-    def _reset(self) -> None:
-        """Forget any partial frame: a datagram is complete in itself, so a truncated frame at
-        the end of one must not swallow the start of the next."""
-        mav = self._mav
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+        self._fast = FastDecoder(_INCOMING, mavlink.MAVLink(None, PLANT_SYSTEM_ID, PLANT_COMPONENT_ID))
 
     def decode(self, datagram: bytes) -> list:
         """All values in one datagram, in order. Never raises."""
-        try:
-            msgs = self._mav.parse_buffer(datagram)
-            leftover = self._mav.buf_len()
-        except Exception as exc:  # pymavlink has more failure modes than it documents
-            self._reset()
-            return [Rejected(UNDECODABLE, f"{type(exc).__name__}: {exc}")]
         out = []
-        if msgs:
-            for m in msgs:
-                out.append(_typed(m))
-        if leftover:
-            self._reset()
-            out.append(Rejected(UNDECODABLE, f"{leftover} trailing bytes of an incomplete frame"))
-        elif not msgs:
+        for item in self._fast.decode(datagram):
+            if type(item) is Frame:
+                out.append(_typed(item))
+            elif type(item) is Truncated:
+                out.append(Rejected(UNDECODABLE, f"{len(item.data)} trailing bytes of an incomplete frame"))
+            elif item.get_msgId() == mavlink.MAVLINK_MSG_ID_BAD_DATA:
+                out.append(Rejected(UNDECODABLE, str(item.reason)))
+            elif item.get_msgId() in _INCOMING:        # pymavlink's: signed, or MAVLink 1
+                out.append(_typed(frame_of(item)))
+            else:
+                out.append(Rejected(UNEXPECTED, item.get_type()))
+        if not out:
             out.append(Rejected(UNDECODABLE, f"no MAVLink frame in {len(datagram)} bytes"))
         return out
 
 
-def _typed(m):
-    mid = m.get_msgId()
-    if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+def _typed(f: Frame):
+    """One of the sim link's incoming messages; `f.fields` has pymavlink's field names."""
+    m = f.fields
+    if f.msg_id == _HIL_ACTUATOR_CONTROLS:
         return _actuators(m)
-    if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-        return Heartbeat(m.get_srcSystem(), m.get_srcComponent())
-    if mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
-        if m.command == CMD_SET_MESSAGE_INTERVAL and m.param1 == MSG_ID_HIL_SENSOR:
-            return Hello(m.param2, m.get_srcSystem(), m.get_srcComponent())
-        return Rejected(UNEXPECTED, f"COMMAND_LONG {m.command} (param1 {m.param1:g})")
-    if mid == mavlink.MAVLINK_MSG_ID_BAD_DATA:
-        return Rejected(UNDECODABLE, str(getattr(m, "reason", "bad data")))
-    return Rejected(UNEXPECTED, m.get_type())
+    if f.msg_id == _HEARTBEAT:
+        return Heartbeat(f.system_id, f.component_id)
+    if m.command == CMD_SET_MESSAGE_INTERVAL and m.param1 == MSG_ID_HIL_SENSOR:   # COMMAND_LONG
+        return Hello(m.param2, f.system_id, f.component_id)
+    return Rejected(UNEXPECTED, f"COMMAND_LONG {m.command} (param1 {m.param1:g})")
 
 
 def _actuators(m):
@@ -155,93 +151,59 @@ def _u16(v: float) -> int:
 
 
 class Encoder:
-    """Packs the plant's datagrams with pymavlink's message classes.
-
-    One message object per type is built once and refilled every step (building them costs more
-    than filling them); the sequence number advances per packed frame as MAVLink.send would.
-    """
+    """Packs the plant's datagrams; the sequence number advances by one per frame."""
 
     def __init__(self):
-        m = mavlink
-        self._mav = m.MAVLink(None, PLANT_SYSTEM_ID, PLANT_COMPONENT_ID)
-        self._gps = m.MAVLink_hil_gps_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
-        self._state = m.MAVLink_hil_state_quaternion_message(0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                                             0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
-        self._local = m.MAVLink_local_position_ned_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._sensor = m.MAVLink_hil_sensor_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                                    0.0, 0.0, 0.0, 0.0, HIL_SENSOR_FIELDS_ALL, 0)
-
-    def _pack(self, msg) -> bytes:
-        mav = self._mav
-        buf = msg.pack(mav)
-        mav.seq = (mav.seq + 1) & 0xFF
-        return buf
+        self._fast = FastEncoder(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID, _OUTGOING)
 
     def command_ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
-        return self._pack(mavlink.MAVLink_command_ack_message(command, result, 0, 0, target_system,
-                                                              target_component))
+        # command, result, progress, result_param2, target_system, target_component
+        return self._fast.encode(_COMMAND_ACK, (command, result, 0, 0, target_system, target_component))
 
     def step(self, time_usec: int, sensor: InertialSample, truth: TruthSample,
              gps: GpsSample | None) -> bytes:
         """One step's datagram at simulated time time_usec (us)."""
+        encode = self._fast.encode
         parts = []
         if gps is not None:
-            parts.append(self._pack(self._fill_gps(time_usec, gps)))
-        parts.append(self._pack(self._fill_state(time_usec, truth)))
-        lp = self._local
-        lp.time_boot_ms = (time_usec // 1000) & 0xFFFFFFFF
-        lp.x, lp.y, lp.z = truth.pos_ned_m
-        lp.vx, lp.vy, lp.vz = truth.vel_ned_m_s
-        parts.append(self._pack(lp))
-        s = self._sensor
-        s.time_usec = time_usec
-        s.xacc, s.yacc, s.zacc = sensor.accel_frd_m_s2
-        s.xgyro, s.ygyro, s.zgyro = sensor.gyro_frd_rad_s
-        s.xmag, s.ymag, s.zmag = sensor.mag_frd_gauss
-        s.abs_pressure = sensor.abs_pressure_hpa
-        s.pressure_alt = sensor.pressure_alt_m
-        s.temperature = sensor.temperature_degc
-        parts.append(self._pack(s))
+            parts.append(encode(_HIL_GPS, _gps_values(time_usec, gps)))
+        parts.append(encode(_HIL_STATE_QUATERNION, _state_values(time_usec, truth)))
+        # time_boot_ms, x, y, z, vx, vy, vz
+        parts.append(encode(_LOCAL_POSITION_NED, ((time_usec // 1000) & 0xFFFFFFFF, *truth.pos_ned_m,
+                                                  *truth.vel_ned_m_s)))
+        # time_usec, xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, abs_pressure,
+        # diff_pressure, pressure_alt, temperature, fields_updated, id
+        parts.append(encode(MSG_ID_HIL_SENSOR, (
+            time_usec, *sensor.accel_frd_m_s2, *sensor.gyro_frd_rad_s, *sensor.mag_frd_gauss,
+            sensor.abs_pressure_hpa, 0.0, sensor.pressure_alt_m, sensor.temperature_degc,
+            HIL_SENSOR_FIELDS_ALL, 0)))
         return b"".join(parts)
 
-    def _fill_state(self, time_usec: int, t: TruthSample):
-        m = self._state
-        m.time_usec = time_usec
-        m.attitude_quaternion = t.quat_ned_frd
-        m.rollspeed, m.pitchspeed, m.yawspeed = t.rates_frd_rad_s
-        m.lat = round(t.lat_deg * 1e7)
-        m.lon = round(t.lon_deg * 1e7)
-        m.alt = round(t.alt_amsl_m * 1000.0)
-        vn, ve, vd = t.vel_ned_m_s
-        m.vx, m.vy, m.vz = _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0)
-        # No air-data model: with no wind sensor, the airspeeds report the ground speed.
-        speed = _u16(math.sqrt(vn * vn + ve * ve + vd * vd) * 100.0)
-        m.ind_airspeed = m.true_airspeed = speed
-        k = 1000.0 / _G0_M_S2
-        ax, ay, az = t.accel_frd_m_s2
-        m.xacc, m.yacc, m.zacc = _i16(ax * k), _i16(ay * k), _i16(az * k)
-        return m
 
-    def _fill_gps(self, time_usec: int, g: GpsSample):
-        m = self._gps
-        m.time_usec = time_usec
-        m.fix_type = g.fix_type
-        m.satellites_visible = g.satellites
-        vn, ve, vd = g.vel_ned_m_s
-        if g.fix_type >= 2:
-            m.lat = round(g.lat_deg * 1e7)
-            m.lon = round(g.lon_deg * 1e7)
-            m.alt = round(g.alt_amsl_m * 1000.0)
-        else:
-            m.lat = m.lon = m.alt = 0
-        m.eph = _u16(g.eph_m * 100.0)
-        m.epv = _u16(g.epv_m * 100.0)
-        ground_cm_s = math.hypot(vn, ve) * 100.0
-        m.vel = _u16(ground_cm_s)
-        m.vn, m.ve, m.vd = _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0)
-        # Course over ground is undefined when not moving (it would be the noise's direction).
-        if ground_cm_s < 1.0:
-            m.cog = _U16_UNKNOWN
-        else:
-            m.cog = round(math.atan2(ve, vn) * _RAD_TO_CDEG) % 36000
-        return m
+def _state_values(time_usec: int, t: TruthSample) -> tuple:
+    """HIL_STATE_QUATERNION's fields, in pymavlink's constructor order."""
+    vn, ve, vd = t.vel_ned_m_s
+    # No air-data model: with no wind sensor, the airspeeds report the ground speed.
+    speed = _u16(math.sqrt(vn * vn + ve * ve + vd * vd) * 100.0)
+    k = 1000.0 / _G0_M_S2
+    ax, ay, az = t.accel_frd_m_s2
+    return (time_usec, t.quat_ned_frd, *t.rates_frd_rad_s,             # rollspeed, pitchspeed, yawspeed
+            round(t.lat_deg * 1e7), round(t.lon_deg * 1e7), round(t.alt_amsl_m * 1000.0),
+            _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),       # vx, vy, vz
+            speed, speed,                                               # ind_airspeed, true_airspeed
+            _i16(ax * k), _i16(ay * k), _i16(az * k))                   # xacc, yacc, zacc
+
+
+def _gps_values(time_usec: int, g: GpsSample) -> tuple:
+    """HIL_GPS's fields, in pymavlink's constructor order."""
+    vn, ve, vd = g.vel_ned_m_s
+    if g.fix_type >= 2:
+        lat, lon, alt = round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_amsl_m * 1000.0)
+    else:
+        lat = lon = alt = 0
+    ground_cm_s = math.hypot(vn, ve) * 100.0
+    # Course over ground is undefined when not moving (it would be the noise's direction).
+    cog = _U16_UNKNOWN if ground_cm_s < 1.0 else round(math.atan2(ve, vn) * _RAD_TO_CDEG) % 36000
+    return (time_usec, g.fix_type, lat, lon, alt, _u16(g.eph_m * 100.0), _u16(g.epv_m * 100.0),
+            _u16(ground_cm_s), _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),   # vel, vn, ve, vd
+            cog, g.satellites, 0, 0)                                    # satellites_visible, id, yaw

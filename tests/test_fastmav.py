@@ -438,3 +438,14 @@ def test_the_crc_is_pymavlinks():
         extra = rng.randrange(256)
         slow.accumulate(bytes((extra,)))
         assert fastmav.crc16(bytes((extra,)), fastmav.crc16(data)) == slow.crc
+
+
+def test_the_benchmark_runs():
+    """closedloop/bench_codec.py stays runnable (its figures are not asserted)."""
+    import io
+    from closedloop.bench_codec import bench_codec
+    out = io.StringIO()
+    results = bench_codec(number=5, file=out)
+    assert set(NAMES.values()) | {"plant datagram, GPS", "plant datagram", "actuator answer"} == set(results)
+    assert all(len(row) == 4 and all(us > 0 for us in row) for row in results.values())
+    assert "HIL_SENSOR" in out.getvalue()

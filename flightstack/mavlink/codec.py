@@ -46,31 +46,6 @@ class Codec:
                 out.append(m)
         return out
 
-    def frames(self, data: bytes) -> list[tuple[int, bytes]]:
-        """(message id, frame) for each MAVLink 2 frame of a datagram, by the header's length
-        byte only; decode the frames you need with `decode_frame`. On the sim link this lets the
-        flight controller skip decoding what it does not use (HIL_SENSOR's IMU, at ~6 us each
-        tick). Anything that is not a well-formed sequence of v2 frames goes to `decode`."""
-        out = []
-        i, n = 0, len(data)
-        while i < n:
-            if n - i < 12 or data[i] != 0xFD:
-                return []
-            length = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-            if i + length > n:
-                return []
-            out.append((data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16), data[i:i + length]))
-            i += length
-        return out
-
-    def decode_frame(self, frame: bytes):
-        """One frame through pymavlink (CRC, signature, unpacking); None if it is bad."""
-        try:
-            return self.mav.decode(bytearray(frame))
-        except Exception:
-            self.bad_frames += 1
-            return None
-
     def set_signing(self, key: bytes | None, allow_unsigned: bool = False) -> None:
         """MAVLink 2 signing: sign what we send; refuse unsigned or badly signed input."""
         s = self.mav.signing

@@ -1,17 +1,28 @@
-"""Flight-controller side of the sim link (docs/sim-link.md): HIL messages <-> typed values."""
+"""Flight-controller side of the sim link (docs/sim-link.md): HIL messages <-> typed values.
+
+Frames are packed and parsed by `quadcommon.fastmav` (derived from pymavlink); whatever its fast
+path does not take is parsed by the pymavlink endpoint of `self.codec`.
+"""
 from __future__ import annotations
 
 from typing import NamedTuple
 
 from flightstack.inputs import GpsFix, TruthSample
-from flightstack.mavlink.codec import Codec, mavlink
+from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
+from quadcommon.fastmav import FastDecoder, FastEncoder, Frame, Truncated, frame_of
 
 HIL_SENSOR_ID = mavlink.MAVLINK_MSG_ID_HIL_SENSOR
+HIL_GPS_ID = mavlink.MAVLINK_MSG_ID_HIL_GPS
 HSQ_ID = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 LPN_ID = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+COMMAND_ACK_ID = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+COMMAND_LONG_ID = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
+ACTUATORS_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
+PLANT_SYSTEM, PLANT_COMPONENT = 1, 51
 
 
 class SensorTick(NamedTuple):
@@ -26,82 +37,60 @@ class SimAck(NamedTuple):
 
 class SimLinkCodec:
     def __init__(self):
-        self.codec = Codec()
-        self._zeros12 = [0.0] * 12
+        self.codec = Codec()            # the fallback's pymavlink endpoint; counts bad frames
+        self._out = FastEncoder(SYSTEM_ID, AUTOPILOT_COMPONENT, (HEARTBEAT_ID, COMMAND_LONG_ID, ACTUATORS_ID))
+        self._in = FastDecoder((HIL_SENSOR_ID, HIL_GPS_ID, HSQ_ID, LPN_ID, COMMAND_ACK_ID), self.codec.mav)
+        self._zeros12 = (0.0,) * 12
 
     def hello(self, period_us: int) -> bytes:
         """HEARTBEAT + SET_MESSAGE_INTERVAL(HIL_SENSOR, period): starts the plant's lockstep."""
-        c = self.codec
-        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                               CUSTOM, 0, mavlink.MAV_STATE_STANDBY, 3)
-        cmd = mavlink.MAVLink_command_long_message(1, 51, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                   HIL_SENSOR_ID, float(period_us), 0, 0, 0, 0, 0)
-        return c.encode(hb) + c.encode(cmd)
+        encode = self._out.encode
+        # type, autopilot, base_mode, custom_mode, system_status, mavlink_version
+        hb = encode(HEARTBEAT_ID, (mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, CUSTOM, 0,
+                                   mavlink.MAV_STATE_STANDBY, 3))
+        # target_system, target_component, command, confirmation, param1..param7
+        cmd = encode(COMMAND_LONG_ID, (PLANT_SYSTEM, PLANT_COMPONENT, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                       HIL_SENSOR_ID, float(period_us), 0, 0, 0, 0, 0))
+        return hb + cmd
 
     def actuators(self, time_us: int, controls, armed: bool) -> bytes:
-        msg = mavlink.MAVLink_hil_actuator_controls_message(
-            time_us, list(controls) + self._zeros12, CUSTOM | (ARMED if armed else 0), LOCKSTEP_FLAG)
-        return self.codec.encode(msg)
+        # time_usec, controls[16], mode, flags
+        return self._out.encode(ACTUATORS_ID, (time_us, (*controls, *self._zeros12),
+                                               CUSTOM | (ARMED if armed else 0), LOCKSTEP_FLAG))
 
     def decode(self, data: bytes) -> list:
-        """Typed values, in datagram order. The tick's time comes from HIL_STATE_QUATERNION,
-        which the plant sends in the same datagram just before HIL_SENSOR, so HIL_SENSOR itself
-        is decoded only when it arrives alone (the truth estimator does not use the IMU)."""
-        codec = self.codec
-        frames = codec.frames(data)
-        if not frames and data:
-            return self._decode_slow(data)
+        """Typed values, in datagram order. Ground truth is one TruthSample from a
+        HIL_STATE_QUATERNION and the LOCAL_POSITION_NED after it in the same datagram."""
         out = []
         quat = None
-        for msg_id, frame in frames:
+        for item in self._in.decode(data):
+            if type(item) is not Frame:
+                if type(item) is Truncated:
+                    continue            # a partial frame: dropped, as it always was
+                if item.get_msgId() == mavlink.MAVLINK_MSG_ID_BAD_DATA:
+                    self.codec.bad_frames += 1
+                    continue
+                item = frame_of(item)   # pymavlink's: signed, or MAVLink 1, or another message
+            msg_id, m = item.msg_id, item.fields
             if msg_id == HIL_SENSOR_ID:
+                out.append(SensorTick(m.time_usec))
+            elif msg_id == HSQ_ID:
+                quat = m
+            elif msg_id == LPN_ID:
                 if quat is not None:
-                    out.append(SensorTick(int(quat.time_usec)))
-                else:
-                    m = codec.decode_frame(frame)
-                    if m is not None:
-                        out.append(SensorTick(int(m.time_usec)))
-                continue
-            m = codec.decode_frame(frame)
-            if m is None:
-                continue
-            if msg_id == HSQ_ID:
-                quat = m
-            elif msg_id == LPN_ID and quat is not None:
-                out.append(_truth(quat, m))
-            else:
-                self._other(m, out)
+                    out.append(_truth(quat, m))
+            elif msg_id == HIL_GPS_ID:
+                vel = (m.vn * 0.01, m.ve * 0.01, m.vd * 0.01)
+                out.append(GpsFix(m.time_usec, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+                                  vel, m.eph * 0.01, m.epv * 0.01, m.satellites_visible))
+            elif msg_id == COMMAND_ACK_ID:
+                out.append(SimAck(m.command, m.result))
         return out
-
-    def _decode_slow(self, data: bytes) -> list:
-        out = []
-        quat = None
-        for m in self.codec.decode(data):
-            t = m.get_type()
-            if t == "HIL_SENSOR":
-                out.append(SensorTick(int(m.time_usec)))
-            elif t == "HIL_STATE_QUATERNION":
-                quat = m
-            elif t == "LOCAL_POSITION_NED" and quat is not None:
-                out.append(_truth(quat, m))
-            else:
-                self._other(m, out)
-        return out
-
-    @staticmethod
-    def _other(m, out: list) -> None:
-        t = m.get_type()
-        if t == "HIL_GPS":
-            vel = (m.vn * 0.01, m.ve * 0.01, m.vd * 0.01)
-            out.append(GpsFix(int(m.time_usec), int(m.fix_type), m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
-                              vel, m.eph * 0.01, m.epv * 0.01, int(m.satellites_visible)))
-        elif t == "COMMAND_ACK":
-            out.append(SimAck(int(m.command), int(m.result)))
 
 
 def _truth(quat, lpn) -> TruthSample:
     """Ground truth from a HIL_STATE_QUATERNION (attitude, rates) and the LOCAL_POSITION_NED
     sent with it (position, velocity)."""
-    return TruthSample(int(quat.time_usec), tuple(quat.attitude_quaternion),
+    return TruthSample(quat.time_usec, tuple(quat.attitude_quaternion),
                        (quat.rollspeed, quat.pitchspeed, quat.yawspeed),
                        (lpn.x, lpn.y, lpn.z), (lpn.vx, lpn.vy, lpn.vz))
