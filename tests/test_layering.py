@@ -23,9 +23,10 @@ EDGES = {
     "sitl/pacing.py": "wall-clock pacing (clock and select injectable)",
     "sitl/simlink.py": "the sim link's codec",
     "quadcommon/cli.py": "command-line helpers",
+    "quadcommon/fastmav.py": "the sim link's fast MAVLink path, derived from pymavlink's definitions",
 }
 # Of those, the ones that may import pymavlink (the MAVLink edge).
-PYMAVLINK = ("flightstack/mavlink/", "sitl/simlink.py")
+PYMAVLINK = ("flightstack/mavlink/", "sitl/simlink.py", "quadcommon/fastmav.py")
 
 
 def imports_of(path: Path) -> set[str]:
@@ -67,6 +68,10 @@ def test_the_edges_listed_exist():
 def test_every_module_but_the_edges_is_pure(pkg):
     checked = 0
     for p in files(pkg):
+        if rel(p) == "quadcommon/fastmav.py":       # pymavlink for its definitions, nothing else
+            bad = imports_of(p) & (TRANSPORT - {"pymavlink"})
+            assert not bad, f"{rel(p)} imports {bad}"
+            continue
         if is_edge(rel(p), EDGES):
             continue
         bad = imports_of(p) & TRANSPORT
