@@ -26,7 +26,8 @@ EDGES = {
     "quadcommon/fastmav.py": "the sim link's fast MAVLink path, derived from pymavlink's definitions",
 }
 # Of those, the ones that may import pymavlink (the MAVLink edge).
-PYMAVLINK = ("flightstack/mavlink/", "sitl/simlink.py", "quadcommon/fastmav.py")
+PYMAVLINK = ("flightstack/mavlink/", "sitl/simlink.py", "quadcommon/fastmav.py",
+             "closedloop/bench_codec.py")      # the benchmark times pymavlink against the fast path
 
 
 def imports_of(path: Path) -> set[str]:
