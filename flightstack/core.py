@@ -55,8 +55,8 @@ class FlightCore:
         self.offboard = OffboardStore(params)
         self.commander = Commander(params, {Mode.MISSION: self.mission, Mode.OFFBOARD: self.offboard})
         self.battery = Battery(params.get("BAT_CAPACITY"), int(params.get("BAT_N_CELLS")))
-        self.kind = cascade_kind(params)
-        self.cascade = Cascade(airframe, cascade_gains(params, base_gains), self.kind, rate_hz)
+        self._gains = cascade_gains(params, base_gains)
+        self._build(cascade_kind(params))
         self._params_version = params.version
         self._flight_seen = 0
         self._arms_seen = 0
@@ -127,15 +127,20 @@ class FlightCore:
         p = self.params
         if p.version != self._params_version:
             self._params_version = p.version
-            self.cascade.set_gains(cascade_gains(p, self.base_gains))
+            self._gains = cascade_gains(p, self.base_gains)
+            self.cascade.set_gains(self._gains)
             self.battery.configure(p.get("BAT_CAPACITY"), int(p.get("BAT_N_CELLS")))
         cmd = self.commander
         just_armed, self._arms_seen = cmd.arms != self._arms_seen, cmd.arms
         if not cmd.armed or just_armed:
             kind = cascade_kind(p)
-            if kind is not self.kind:
-                self.kind = kind
-                self.cascade = Cascade(self.airframe, cascade_gains(p, self.base_gains), kind, self.rate_hz)
+            if Cascade.structure(kind, self._gains) != self._structure:
+                self._build(kind)
+
+    def _build(self, kind) -> None:
+        self.kind = kind
+        self.cascade = Cascade(self.airframe, self._gains, kind, self.rate_hz)
+        self._structure = Cascade.structure(kind, self._gains)
 
     def _check_period(self, time_us: int) -> None:
         """Lockstep gives one tick per control period. A tick after a gap (a lost step) or out

@@ -74,7 +74,8 @@ class ParamDef:
 
 def _gain_defs(g: CascadeGains) -> list[ParamDef]:
     return [ParamDef(b.name, b.get(g), b.spec.lo, b.spec.hi, b.spec.unit, b.spec.description,
-                     integer=b.spec.integer) for b in BINDINGS]
+                     integer=b.spec.integer, apply=Apply.ARM if b.spec.at_arming else Apply.LIVE)
+            for b in BINDINGS]
 
 
 # NAV_DLL_ACT and COM_OBL_RC_ACT use PX4's values; the ones that need a manual-control input or

@@ -118,6 +118,12 @@ class Cascade:
         self.saturated = False
         self.target_att = (0.0, 0.0, 0.0)
 
+    @staticmethod
+    def structure(kind: "str | CascadeKind", gains: CascadeGains) -> tuple:
+        """What is fixed when a cascade is built: the kind and the position observers. A change
+        of it needs a new Cascade; any other gain change is `set_gains`."""
+        return (CascadeKind.parse(kind),) + tuple(gains.channels[c].observer for c in POSITION_CHANNELS)
+
     # -- gains ---------------------------------------------------------------------------
     def set_gains(self, gains: CascadeGains) -> None:
         """Apply new gains from the next tick on, without a bump: observer, filter, integrator

@@ -33,8 +33,8 @@ from typing import NamedTuple
 
 from quadcommon.frames import wrap_pi
 from flightstack.control.adaptive import AdaptivePd
-from flightstack.control.gains import CascadeGains
-from flightstack.control.leso import Leso
+from flightstack.control.gains import POSITION_CHANNELS, CascadeGains
+from flightstack.control.leso import Leso, ReducedLeso
 from flightstack.control.smc import SlidingSurface
 from flightstack.control.td import TrackingDifferentiator
 
@@ -46,6 +46,14 @@ class ChannelSnapshot(NamedTuple):
     kp: float                 # the PD gains in force (adapted, for SMC&A-LADRC)
     kd: float
     surface: float            # the sliding variable S (0 for channels without one)
+
+
+def _observer(g, name: str):
+    """The observer class of a channel: position channels take ChannelGains.observer (fixed
+    when the channel is built; the flight core rebuilds the cascade for a change, at the next
+    arming); attitude channels always the full-order LESO (the gyro measures body rates, not the
+    Euler-angle rates the channel tracks)."""
+    return ReducedLeso if name in POSITION_CHANNELS and g.observer == 1 else Leso
 
 
 def _rate_limited_pd(kp: float, kd: float, rate_max: float, e: float, v2: float, ydot: float) -> float:
@@ -65,7 +73,7 @@ class LadrcChannel:
         g = gains.channel(name)
         self.name = name
         self.wrap = name == "yaw"
-        self.leso = Leso(g.w0, g.b0, dt, wrap=self.wrap)
+        self.leso = _observer(g, name)(g.w0, g.b0, dt, wrap=self.wrap)
         self.td = TrackingDifferentiator(g.td_r, g.td_h, dt, wrap=self.wrap)
         self.u = 0.0
         self.configure(gains, dt)
@@ -86,7 +94,7 @@ class LadrcChannel:
     def update(self, y: float, ydot: float, u_real: float, r: float, rd: float, rdd: float,
                saturated: bool) -> float:
         leso = self.leso
-        leso.update(y, u_real)
+        leso.update(y, u_real, ydot)
         v1, v2, a = self.td.update(r, rd, rdd)
         e = v1 - leso.z1
         if self.wrap:
@@ -108,7 +116,7 @@ class SmcAladrcChannel:
     def __init__(self, gains: CascadeGains, name: str, dt: float):
         g = gains.channel(name)
         self.name = name
-        self.leso = Leso(g.w0, g.b0, dt)
+        self.leso = _observer(g, name)(g.w0, g.b0, dt)
         self.td = TrackingDifferentiator(g.td_r, g.td_h, dt)
         self.surface = SlidingSurface(gains.smc[name])
         self.adapt = AdaptivePd(g.kp, g.kd, gains.adaptive)
@@ -133,7 +141,7 @@ class SmcAladrcChannel:
     def update(self, y: float, ydot: float, u_real: float, r: float, rd: float, rdd: float,
                saturated: bool) -> float:
         leso = self.leso
-        leso.update(y, u_real)
+        leso.update(y, u_real, ydot)
         v1, v2, a = self.td.update(r, rd, rdd)
         d1 = leso.z1 - v1
         d2 = leso.z2 - v2

@@ -41,6 +41,7 @@ class Tunable:
     zero_is_inf: bool = False
     integer: bool = False
     only: tuple[str, ...] | None = None
+    at_arming: bool = False          # changes the cascade's structure: applied at the next arming
 
 
 _REQUIRED = object()
@@ -70,6 +71,9 @@ class ChannelGains:
     pid_kp: float = tunable(0.0, "PID_{CH}_P", "1/s^2", 0.0, 1e6, "PID baseline proportional gain")
     pid_ki: float = tunable(0.0, "PID_{CH}_I", "1/s^3", 0.0, 1e7, "PID baseline integral gain")
     pid_kd: float = tunable(0.0, "PID_{CH}_D", "1/s", 0.0, 1e4, "PID baseline derivative gain")
+    observer: int = tunable(1, "ADRC_{CH}_OBS", "", 0, 1, "observer: 0 full-order LESO on the position "
+                            "(eqs. 18-22), 1 reduced-order on the estimated velocity", integer=True,
+                            only=POSITION_CHANNELS, at_arming=True)
 
 
 @dataclass(frozen=True)
@@ -147,8 +151,8 @@ class GainBinding:
         """The gain value of a parameter value."""
         if self.spec.zero_is_inf and value == 0.0:
             return INF
-        if self.spec.integer and self.attr == "enabled":
-            return value >= 0.5
+        if self.spec.integer:
+            return value >= 0.5 if self.attr == "enabled" else int(value)
         return value
 
 
@@ -255,6 +259,9 @@ def _channel(s: Section, name: str) -> ChannelGains:
                 raise s.error(key, f"only the {', '.join(spec.only)} channels have {key}")
             continue
         default = defaults.get(key, f.default)
+        if spec.integer:
+            values[key] = s.integer(key, default, lo=int(spec.lo), hi=int(spec.hi))
+            continue
         values[key] = _number(s, key, spec, _REQUIRED if default is MISSING else default)
     s.reject_unknown()
     return ChannelGains(**values)

@@ -10,9 +10,9 @@
 # and no switching boundary.
 name: paper-table
 channels:
-  x: {kp: 660, kd: 10, w0: 50, b0: 1}      # td_r_paper 5, td_h_paper 0.2
-  y: {kp: 620, kd: 14, w0: 50, b0: 1}
-  z: {kp: 710, kd: 9, w0: 50, b0: 1}
+  x: {kp: 660, kd: 10, w0: 50, b0: 1, observer: 0}      # td_r_paper 5, td_h_paper 0.2
+  y: {kp: 620, kd: 14, w0: 50, b0: 1, observer: 0}      # observer 0: the paper's full-order LESO
+  z: {kp: 710, kd: 9, w0: 50, b0: 1, observer: 0}
   roll: {kp: 950, kd: 15, w0: 50, b0: 1}
   pitch: {kp: 910, kd: 18, w0: 50, b0: 1}
   yaw: {kp: 890, kd: 29, w0: 50, b0: 1}
