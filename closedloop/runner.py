@@ -11,7 +11,9 @@ law, not an estimator.
 from __future__ import annotations
 
 import gc
+import math
 import random
+from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
@@ -73,17 +75,31 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         control_hz: float = 500.0, physics_hz: float = 1000.0, duration_s: float | None = None,
         seed: int = 0, *, gain_scale: float = 1.0, mode: str = "physical",
         gains: str | CascadeGains | None = None, noise_pos_m: float = 0.0,
-        noise_att_rad: float = 0.0, ground: bool = False) -> Trace:
+        noise_att_rad: float = 0.0, ground: bool = False,
+        controller_airframe: str | Airframe | None = None, meas_delay_s: float = 0.0) -> Trace:
     """Fly one closed loop. `reference` is a case name (spiral, spiral-wind, spiral-wind-noyaw,
     step, hover: it also sets the default disturbance and duration) or a function t -> Reference.
     `disturbance` is a name, a Disturbance, or None for the case's own.
+
+    `airframe` is what the plant simulates; `controller_airframe` is the model the controller
+    is built on (mixer, hover thrust, gain preset), by default the same. Sweeps pass the nominal
+    airframe here and a perturbed one as `airframe`: the controller does not know the truth.
+    `meas_delay_s` delays the measured state the controller sees by that many seconds (rounded
+    to whole control ticks; until that much history exists it sees the initial state).
 
     The paper's vehicle starts at rest at the origin in free air, so by default there is no
     ground; `ground=True` adds it (z = 0, see sitl.plant)."""
     check_cascade(cascade)
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+    if not (meas_delay_s >= 0.0 and math.isfinite(meas_delay_s)):
+        raise ValueError(f"meas_delay_s must be a finite number >= 0, got {meas_delay_s!r}")
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
+    if controller_airframe is None:
+        ctl_af = af
+    else:
+        ctl_af = (controller_airframe if isinstance(controller_airframe, Airframe)
+                  else load_airframe(controller_airframe))
     ref_fn, case_duration, case_dist = _reference(reference)
     duration_s = duration_s if duration_s is not None else (case_duration or 20.0)
     if isinstance(disturbance, disturbances.Disturbance):
@@ -92,7 +108,7 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         dist = disturbances.from_name(disturbance or case_dist or "none", seed)
     literal = mode == "paper-literal"
     if gains is None:
-        gains = "paper-table" if literal else af.name
+        gains = "paper-table" if literal else ctl_af.name
     g = gains if isinstance(gains, CascadeGains) else load_preset(gains)
     if gain_scale != 1.0:
         g = CascadeGains(**{**g.__dict__, "pos_gain_scale": gain_scale})
@@ -101,12 +117,14 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
         raise ValueError(f"physics rate ({physics_hz:g} Hz) must be an integer multiple of the "
                          f"control rate ({control_hz:g} Hz)")
-    ctl = (LiteralCascade if literal else Cascade)(af, g, cascade, control_hz)
+    ctl = (LiteralCascade if literal else Cascade)(ctl_af, g, cascade, control_hz)
     plant = LiteralPlant(af, dist, physics_hz) if literal else Plant(af, dist, physics_hz, ground=ground)
     if not literal:
         plant.motors.reset(af.hover_thrust_n)   # at rest in the air: motors already at hover
     rng = random.Random(seed)
     noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
+    delay_ticks = int(round(meas_delay_s * control_hz))
+    delayed = deque(maxlen=delay_ticks + 1) if delay_ticks > 0 else None
 
     channels = ctl.pos_channels + ctl.att_channels
     n = int(round(duration_s * control_hz))
@@ -129,10 +147,14 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
                 meas = meas._replace(
                     pos_enu_m=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos_enu_m),
                     att_rad=tuple(v + gauss(0.0, noise_att_rad) for v in meas.att_rad))
+            seen = meas                 # what the controller gets; the trace keeps `meas`
+            if delayed is not None:
+                delayed.append(meas)
+                seen = delayed[0]
             ref = ref_fn(t)
             if k == 0:
-                ctl.reset(meas)
-            cmd = ctl.update(meas, ref)
+                ctl.reset(seen)
+            cmd = ctl.update(seen, ref)
             for _ in range(n_sub):
                 plant.step(cmd)
             if plant.status is not Status.OK:

@@ -122,6 +122,11 @@ class Section:
     def has(self, key: str) -> bool:
         return key in self._data
 
+    def line_of(self, key: str) -> int:
+        """The line of `key`'s value (the section's own line if the key is absent)."""
+        node = self._data.get(key)
+        return node.line if node is not None else self.line
+
     def raw(self, key: str, default: Any = _MISSING) -> Any:
         if key not in self._data:
             if default is _MISSING:
@@ -195,6 +200,19 @@ class Section:
                 raise ConfigError(f"{self.source}:{item.line}: {self._name(key)}[{i}]: must be a mapping of keys")
             out.append(Section(item.value, self.source, f"{self._name(key)}[{i}].", item.line))
         return out
+
+    def items(self, key: str) -> list[tuple[Any, int]]:
+        """The entries of a list under `key`, each as (value, line): mappings as `Section`s
+        (prefix `key[i].`), anything else as its plain value."""
+        if key not in self._data:
+            raise self.error(key, "missing required list")
+        node = self._data[key]
+        self._used.add(key)
+        if not isinstance(node.value, list):
+            raise self.error(key, "must be a list")
+        return [(Section(item.value, self.source, f"{self._name(key)}[{i}].", item.line)
+                 if isinstance(item.value, dict) else _strip(item.value), item.line)
+                for i, item in enumerate(node.value)]
 
     def allow_only(self, *allowed: str) -> None:
         """Raise for the first key not in `allowed`, suggesting the closest known key. Call it

@@ -1,5 +1,5 @@
 # Sourced by the scripts in this folder: make sure .venv exists and holds this
-# package with its test and plot extras, then put it first on PATH.
+# package with its test, plot and ray extras, then put it first on PATH.
 # Re-installs only when pyproject.toml changes (a stamp records its hash).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -29,7 +29,7 @@ MAVPROXY="MAVProxy==1.8.75"
 STAMP="$VENV/.installed-$( (cat "$ROOT/pyproject.toml"; echo "$MAVPROXY") | sha1sum | cut -c1-12)"
 if [ ! -f "$STAMP" ]; then
     echo "installing the package and its extras into $VENV ..." >&2
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$ROOT[test,plot]" >&2
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$ROOT[test,plot,ray]" >&2
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps "$MAVPROXY" >&2
     rm -f "$VENV"/.installed-*
     touch "$STAMP"
