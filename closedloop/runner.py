@@ -76,7 +76,8 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         seed: int = 0, *, gain_scale: float = 1.0, mode: str = "physical",
         gains: str | CascadeGains | None = None, noise_pos_m: float = 0.0,
         noise_att_rad: float = 0.0, ground: bool = False,
-        controller_airframe: str | Airframe | None = None, meas_delay_s: float = 0.0) -> Trace:
+        controller_airframe: str | Airframe | None = None, meas_delay_s: float = 0.0,
+        trace_truth: bool = False) -> Trace:
     """Fly one closed loop. `reference` is a case name (spiral, spiral-wind, spiral-wind-noyaw,
     step, hover: it also sets the default disturbance and duration) or a function t -> Reference.
     `disturbance` is a name, a Disturbance, or None for the case's own.
@@ -86,6 +87,8 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     airframe here and a perturbed one as `airframe`: the controller does not know the truth.
     `meas_delay_s` delays the measured state the controller sees by that many seconds (rounded
     to whole control ticks; until that much history exists it sees the initial state).
+    The trace holds the measured state (noise included) unless `trace_truth`, which makes it
+    hold the true state, so that errors are the vehicle's and not the sensor's.
 
     The paper's vehicle starts at rest at the origin in free air, so by default there is no
     ground; `ground=True` adds it (z = 0, see sitl.plant)."""
@@ -142,15 +145,18 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             else:
                 meas = Measurement((s[0], s[1], s[2]), (s[3], s[4], s[5]),
                                    quat_to_euler((s[6], s[7], s[8], s[9])), (s[10], s[11], s[12]))
+            truth = meas
             if noisy:
                 gauss = rng.gauss
                 meas = meas._replace(
                     pos_enu_m=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos_enu_m),
                     att_rad=tuple(v + gauss(0.0, noise_att_rad) for v in meas.att_rad))
-            seen = meas                 # what the controller gets; the trace keeps `meas`
+            seen = meas                 # what the controller gets
             if delayed is not None:
                 delayed.append(meas)
                 seen = delayed[0]
+            if trace_truth:
+                meas = truth
             ref = ref_fn(t)
             if k == 0:
                 ctl.reset(seen)

@@ -53,6 +53,7 @@ class SerialEngine:
 def _pool_worker_init() -> None:
     """Pool workers die with the sweep (even on SIGKILL of the parent) and leave Ctrl-C to it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)     # not the parent's handler: terminate() is quiet
     try:
         import ctypes
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG

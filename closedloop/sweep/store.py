@@ -21,12 +21,13 @@ def code_fingerprint() -> str:
     compared on resume: results flown by other code are reported, not silently mixed)."""
     root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    for pkg in ("flightstack/control", "sitl", "quadcommon", "closedloop"):
-        for p in sorted(q for q in (root / pkg).rglob("*") if q.suffix in (".py", ".yaml")):
-            if "sweep" in p.relative_to(root).parts[1:2] and p.name not in ("worker.py", "axes.py", "gainset.py"):
-                continue
-            h.update(p.relative_to(root).as_posix().encode())
-            h.update(p.read_bytes())
+    files = [p for pkg in ("flightstack", "sitl", "quadcommon") for p in (root / pkg).rglob("*")
+             if p.suffix in (".py", ".yaml")]
+    files += [root / "closedloop" / f for f in ("runner.py", "cases.py", "metrics.py")]
+    files += [root / "closedloop" / "sweep" / f for f in ("worker.py", "axes.py", "gainset.py", "sitlrun.py")]
+    for p in sorted(files):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(p.read_bytes())
     return h.hexdigest()[:12]
 
 

@@ -19,7 +19,8 @@ from closedloop.sweep import axes as ax
 from closedloop.sweep.gainset import build
 from sitl import disturbances
 
-# name -> (unit, definition). Every metric is computed for every in-process run (they are
+# name -> (unit, definition); errors are of the true position (not the noisy measurement)
+# against the raw reference. Every metric is computed for every in-process run (they are
 # cheap) except the disturbance ones, which fly a calm twin and so only when a spec asks.
 METRICS = {
     "rmse_m": ("m", "3-D RMS position error over t > 2 s (SITL: the mission's tracking window)"),
@@ -96,7 +97,7 @@ def fly_in_process(params: dict) -> tuple[str, str, dict]:
     kw = dict(airframe=plant_af, cascade=params["cascade"], reference=case,
               control_hz=params["rate_hz"], physics_hz=params["physics_hz"],
               duration_s=params["duration_s"], seed=seed, gain_scale=params["gain_scale"],
-              gains=gains, controller_airframe=ctl_af, **ax.run_keywords(values))
+              gains=gains, controller_airframe=ctl_af, trace_truth=True, **ax.run_keywords(values))
     tr = run(disturbance=disturbance_for(case, values, seed), **kw)
     m = trace_metrics(tr, case)
     if params.get("calm_twin") and CASES[case].disturbance_t_s is not None:
