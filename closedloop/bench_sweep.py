@@ -30,7 +30,7 @@ seed: 9
 axes:
   mass_scale: {{uniform: [0.8, 1.2]}}
   wind_scale: {{uniform: [0.0, 0.3]}}
-metrics: [rmse_m]
+metrics: [sat_fraction]
 """
 
 

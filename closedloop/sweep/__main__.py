@@ -108,6 +108,8 @@ def main(argv=None) -> int:
                             plots=not args.no_plots, progress=not args.quiet, pip_deps=args.ray_pip, log=log)
     except EngineError as exc:
         fail(PROG, str(exc), 1)
+    except OSError as exc:
+        fail(PROG, f"{exc.filename or args.out}: {exc.strerror}", 1)
     except KeyboardInterrupt:
         sys.stderr.write(f"\n{PROG}: stopped; results so far are in {args.out}/results.jsonl "
                          "(run the same command again to resume)\n")

@@ -6,7 +6,8 @@ the engine: a run is a pure function of its parameters.
 - `pool`: a local process pool on all cores (the default; no extra dependency);
 - `ray`: a Ray cluster (`address="auto"` or "host:port") or, with no address, a local one it
   starts and stops. The package is shipped to the workers with `runtime_env` (py_modules), so the
-  cluster needs only Python with numpy, scipy and pyyaml (or `pip_deps=True`). At most two tasks
+  cluster needs only Python with numpy, scipy and pyyaml (or `pip_deps=True`; --sitl runs also
+  need pymavlink there). At most two tasks
   per cluster CPU are in flight (back-pressure with `ray.wait`); tasks return metrics, never traces.
 """
 from __future__ import annotations
@@ -92,10 +93,12 @@ class RayEngine:
             raise EngineError("the ray engine needs Ray: pip install -e '.[ray]' (or pip install 'ray>=2.9')") from None
         import closedloop
         import flightstack
+        import groundstation
         import quadcommon
         import sitl
         self._ray = ray
-        env: dict = {"py_modules": [closedloop, flightstack, quadcommon, sitl]}
+        # the packages themselves (groundstation for --sitl runs, which also need pymavlink)
+        env: dict = {"py_modules": [closedloop, flightstack, groundstation, quadcommon, sitl]}
         if pip_deps:
             env["pip"] = list(PIP_DEPS)
         kw = dict(runtime_env=env, log_to_driver=False, logging_level="warning")
