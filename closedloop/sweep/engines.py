@@ -83,6 +83,19 @@ def _ray_task(batch: list) -> list:
     return execute_batch(batch)
 
 
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    import socket
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except ValueError:
+        raise EngineError(f"--address must be auto or HOST:PORT, got {address!r}") from None
+    except OSError as exc:
+        raise EngineError(f"no Ray cluster at {address}: {exc.strerror or exc} "
+                          "(check it with: ray status --address ADDR)") from None
+
+
 class RayEngine:
     name = "ray"
 
@@ -102,6 +115,8 @@ class RayEngine:
         if pip_deps:
             env["pip"] = list(PIP_DEPS)
         kw = dict(runtime_env=env, log_to_driver=False, logging_level="warning")
+        if address and address != "auto" and not address.startswith("ray://"):
+            _check_reachable(address)      # else Ray retries an unreachable address for minutes
         try:
             if address:
                 ray.init(address=address, **kw)
