@@ -121,7 +121,7 @@ class RayEngine:
             if address:
                 ray.init(address=address, **kw)
             else:
-                ray.init(num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False, **kw)
+                ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False, **kw)
         except Exception as exc:       # ConnectionError, RuntimeError, ValueError, ...
             raise EngineError(f"cannot start or reach Ray ({address or 'local'}): "
                               f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
