@@ -26,7 +26,6 @@ from closedloop.sweep import axes as ax
 from closedloop.sweep.worker import SITL_METRICS
 from quadcommon.config import ConfigError
 
-ROOT = Path(__file__).resolve().parents[2]
 SITL_AXES = tuple(ax.AIRFRAME_SCALES) + ("wind_scale", "noise_pos_m", "noise_att_rad", "sensors",
                                          "estimator", "failure", "seed")
 SITL_KEYWORDS = {"noise_pos_m": "--truth-noise-pos", "noise_att_rad": "--truth-noise-att"}
@@ -34,9 +33,14 @@ FLY_TIMEOUT_S = 900.0
 
 
 def mission_for(case_name: str) -> Path | None:
-    """The mission file of a paper case (missions/NAME.yaml), if there is one."""
-    p = ROOT / "missions" / f"{case_name}.yaml"
-    return p if case_name in CASES and p.is_file() else None
+    """The built-in mission file of a paper case (missions/NAME.yaml), if there is one."""
+    from quadcommon.missionfile import find_mission
+    if case_name not in CASES:
+        return None
+    try:
+        return find_mission(f"{case_name}.yaml")
+    except ConfigError:
+        return None
 
 
 def check_spec(spec) -> None:
@@ -88,7 +92,9 @@ def disturbance_yaml(mission: Path, wind_scale: float) -> str:
 
 def fly_one(params: dict) -> tuple[str, str, dict]:
     from groundstation.client import Gcs
-    from groundstation.fly import FlightFailed, fly, metrics, samples
+    from groundstation.flightlog import samples
+    from groundstation.flightmetrics import metrics
+    from groundstation.fly import FlightFailed, fly
     from groundstation.launcher import Sitl, SitlConfig, free_udp_port
     from quadcommon.missionfile import load_mission
     from closedloop.sweep.gainset import merged

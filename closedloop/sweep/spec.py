@@ -283,13 +283,20 @@ def _cases(s: Section, path: Path) -> tuple[Case, ...]:
             raise ConfigError(f"{where}: unknown case {v!r}; expected one of {', '.join(CASES)} or a "
                               "mission file (.yaml, .plan, .waypoints)")
         p = Path(v)
-        for cand in ((path.parent / p) if not p.is_absolute() else p, p):
+        cands = [(path.parent / p) if not p.is_absolute() else p, p]
+        if len(p.parts) == 1:                  # a built-in mission by name: square.plan
+            from quadcommon.missionfile import find_mission
+            try:
+                cands.append(find_mission(v))
+            except ConfigError:
+                pass
+        for cand in cands:
             if cand.is_file():
                 out.append(Case(v, cand, hashlib.sha256(cand.read_bytes()).hexdigest()[:16]))
                 break
         else:
             raise ConfigError(f"{where}: mission file {v} not found (relative to the spec or the "
-                              "working directory)")
+                              "working directory, nor a built-in mission)")
     if not out:
         raise s.error("cases", "must name at least one case")
     if len({c.name for c in out}) != len(out):
