@@ -138,7 +138,7 @@ class Spec:
     def check_runner(self, runner: str) -> None:
         """Raise ConfigError for what this spec asks that `runner` cannot fly."""
         if runner == "in-process":
-            for i, c in enumerate(self.cases):
+            for c in self.cases:
                 if c.mission is not None:
                     raise self.error("cases", f"{c.name} is a mission file: mission files fly only through "
                                      "the SITL pair (run with --sitl); in process use a paper case "
