@@ -14,18 +14,9 @@ from quadcommon.cli import Parser, fail, port, positive_float
 from quadcommon.config import ConfigError
 from quadcommon.geodesy import DEFAULT_HOME, Home, parse_home
 from sitl import app, disturbances
-from sitl.sensors import SensorNoise
+from sitl.sensor_profile import DEFAULT_PROFILE, load_profile, profile_names
 
 PROG = "sitl"
-_DEFAULT_NOISE = SensorNoise()
-NOISE_OPTIONS = (   # option, SensorNoise field, metavar, help
-    ("--accel-noise", "accel_m_s2", "M_S2", "accelerometer noise std, m/s^2"),
-    ("--gyro-noise", "gyro_rad_s", "RAD_S", "gyroscope noise std, rad/s"),
-    ("--mag-noise", "mag_gauss", "GAUSS", "magnetometer noise std, gauss"),
-    ("--baro-noise", "baro_m", "M", "barometer noise std as altitude, m"),
-    ("--gps-noise", "gps_pos_m", "M", "GPS position noise std per axis, m"),
-    ("--gps-vel-noise", "gps_vel_m_s", "M_S", "GPS velocity noise std per axis, m/s"),
-)
 
 
 def speed(text: str) -> float | None:
@@ -74,11 +65,10 @@ def build_parser() -> Parser:
                         % ",".join(str(v) for v in DEFAULT_HOME))
     p.add_argument("--gps-warmup", type=non_negative_float, default=0.0, metavar="SECONDS",
                    help="simulated seconds without a GPS fix after start (default 0)")
-    for option, field, metavar, what in NOISE_OPTIONS:
-        default = getattr(_DEFAULT_NOISE, field)
-        p.add_argument(option, dest=field, type=non_negative_float, default=default, metavar=metavar,
-                       help=f"{what} (default {default:g})")
-    p.add_argument("--no-noise", action="store_true", help="exact sensor readings (overrides the noise options)")
+    p.add_argument("--sensors", default=DEFAULT_PROFILE, metavar="PROFILE|FILE",
+                   help=f"sensor noise profile: {', '.join(profile_names())}, or a .yaml file "
+                        f"(docs/sensors.md; default {DEFAULT_PROFILE})")
+    p.add_argument("--no-noise", action="store_true", help="exact sensor readings: the same as --sensors none")
     p.add_argument("--fc-timeout", type=positive_float, default=5.0, metavar="SECONDS",
                    help="wall seconds without the awaited actuator message before giving up (default 5)")
     p.add_argument("--stats", metavar="FILE", help="write run statistics as JSON to FILE at exit")
@@ -87,13 +77,12 @@ def build_parser() -> Parser:
 
 def options(args: argparse.Namespace) -> app.Options:
     """Options from parsed arguments; raises ConfigError or ValueError with a one-line reason."""
-    noise = SensorNoise.off() if args.no_noise else SensorNoise(
-        **{field: getattr(args, field) for _, field, _, _ in NOISE_OPTIONS})
     return app.Options(
         airframe=load_airframe(args.airframe),
         disturbance=disturbances.load(args.disturbance, args.seed),
         seed=args.seed, port=args.port, physics_hz=args.physics_hz, speed=args.speed,
-        home=args.home, gps_warmup_s=args.gps_warmup, noise=noise,
+        home=args.home, gps_warmup_s=args.gps_warmup,
+        sensors=load_profile("none" if args.no_noise else args.sensors),
         fc_timeout_s=args.fc_timeout, stats_path=args.stats)
 
 

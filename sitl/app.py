@@ -36,8 +36,9 @@ from quadcommon.geodesy import DEFAULT_HOME, Home
 from sitl.disturbances import Disturbance
 from sitl.pacing import Pacer
 from sitl.plant import Plant, Status
-from sitl.sensors import Sensors, SensorNoise
-from sitl.simlink import (CMD_SET_MESSAGE_INTERVAL, GPS_PERIOD_US, INVALID, RESULT_ACCEPTED,
+from sitl.sensor_profile import SensorProfile, load_profile
+from sitl.sensors import Sensors
+from sitl.simlink import (CMD_SET_MESSAGE_INTERVAL, INVALID, RESULT_ACCEPTED,
                           RESULT_DENIED, UNDECODABLE, UNEXPECTED, Actuators, Decoder, Encoder,
                           Hello, Rejected)
 
@@ -78,7 +79,7 @@ class Options:
     speed: float | None = 1.0          # simulated s per wall s; None = as fast as possible
     home: Home = Home(*DEFAULT_HOME)
     gps_warmup_s: float = 0.0
-    noise: SensorNoise = SensorNoise()
+    sensors: SensorProfile = load_profile("px4-gz")
     fc_timeout_s: float = 5.0
     stats_path: str | None = None
     host: str = "127.0.0.1"
@@ -146,8 +147,7 @@ class PlantProcess:
         self.opts = opts
         self.log = RateLimitedLog(err)
         self.plant = Plant(opts.airframe, opts.disturbance, opts.physics_hz, ground=True)
-        self.sensors = Sensors(opts.home, opts.airframe.gravity_m_s2, opts.noise, opts.seed,
-                               opts.gps_warmup_s)
+        self.sensors: Sensors | None = None   # built at the handshake, which sets the IMU period
         self.encoder = Encoder()
         self.decoder = Decoder()
         self.dropped = {k: 0 for k in DROP_KINDS}
@@ -266,6 +266,10 @@ class PlantProcess:
 
     # -- lockstep ------------------------------------------------------------------------------
     def _lockstep(self) -> tuple[int, str]:
+        opts = self.opts
+        self.sensors = Sensors(opts.home, opts.airframe.gravity_m_s2, opts.sensors, opts.seed,
+                               opts.gps_warmup_s, imu_period_s=self.period_us * 1e-6,
+                               mass_kg=opts.airframe.mass_kg)
         plant, sensors, encoder = self.plant, self.sensors, self.encoder
         period_us, substeps = self.period_us, self.substeps
         self.pacer = pacer = Pacer(self.opts.speed, period_us * 1e-6)
@@ -274,20 +278,18 @@ class PlantProcess:
         exchange = self._exchange
         step = plant.step
         OK = Status.OK
-        next_gps_us = 0
+        gps_due = sensors.gps_due
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         pacer.start(0.0)
         while True:
             t_us = self.steps * period_us
             state = plant.snapshot()
-            gps = None
-            # HIL_GPS at the first step at or after each 100 ms mark: exactly the multiples of
-            # 100 ms when the control period divides it, and still 10 Hz on average otherwise.
-            if t_us >= next_gps_us:
-                gps = sensors.gps(state)
-                while next_gps_us <= t_us:
-                    next_gps_us += GPS_PERIOD_US
+            # The sensor model schedules the fixes (its rate, measured at the first step at or
+            # after each mark, delivered after its delay); at most one is due per step while the
+            # GPS rate is below the control rate, and the newest wins if ever two are.
+            fixes = gps_due(state)
+            gps = fixes[-1] if fixes else None
             truth = sensors.truth(state)
             datagram = encoder.step(t_us, sensors.inertial(state, truth), truth, gps)
             t_s = t_us * 1e-6

@@ -176,7 +176,7 @@ class Encoder:
         parts.append(encode(MSG_ID_HIL_SENSOR, (
             time_usec, *sensor.accel_frd_m_s2, *sensor.gyro_frd_rad_s, *sensor.mag_frd_gauss,
             sensor.abs_pressure_hpa, 0.0, sensor.pressure_alt_m, sensor.temperature_degc,
-            HIL_SENSOR_FIELDS_ALL, 0)))
+            sensor.fields_updated, 0)))
         return b"".join(parts)
 
 

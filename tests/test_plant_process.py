@@ -567,7 +567,7 @@ def _cli(*args):
     (["--home", "47.4,8.5"], "home must be LAT,LON,ALT"),
     (["--home", "95,8.5,400"], "latitude"),
     (["--gps-warmup", "-1"], "--gps-warmup"),
-    (["--accel-noise", "nan"], "--accel-noise"),
+    (["--sensors", "bogus"], "unknown sensor profile 'bogus'"),
     (["--fc-timeout", "0"], "--fc-timeout"),
     (["--seed", "x"], "--seed"),
     (["--bogus"], "unrecognized arguments: --bogus"),
