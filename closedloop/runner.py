@@ -5,8 +5,10 @@
 
 `mode="paper-literal"` flies the paper's eq. 8 taken literally (decoupled virtual inputs, nothing
 saturating) with the `paper-table` gains: a reproduction of the paper's figures, not a flight.
-The runner measures the plant's true state (optionally with seeded noise): it tests the control
-law, not an estimator.
+By default the runner measures the plant's true state (optionally with seeded noise): it tests the
+control law, not an estimator. `estimator="ekf"` flies on simulated sensors (`sensors`, a profile
+name or file) and the EKF instead (closedloop.sensing). Either way the trace records the TRUE
+state as pos/vel/att and what the cascade was given as est_pos/est_vel/est_att.
 """
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ from flightstack.control.gains import CascadeGains, load_preset
 from sitl import disturbances
 from sitl.plant import LiteralPlant, Plant, Status
 from closedloop.cases import CASES
+from closedloop.sensing import ESTIMATORS, SensingLoop
+from flightstack.estimation import EkfParams
+from sitl.sensor_profile import SensorProfile
 
 MODES = ("physical", "paper-literal")
 DIVERGED_ERROR_M = 20.0
@@ -46,6 +51,9 @@ class Trace:
     saturated: np.ndarray       # bool, (n,)
     z3: np.ndarray              # LESO total-disturbance estimates, x y z roll pitch yaw, (n, 6)
     dist_true: np.ndarray       # injected disturbance accelerations, (n, 6)
+    est_pos: np.ndarray | None = None   # what the cascade was given: ENU m, (n, 3)
+    est_vel: np.ndarray | None = None   # ENU m/s, (n, 3)
+    est_att: np.ndarray | None = None   # roll, pitch, yaw rad, (n, 3)
 
     @property
     def diverged(self) -> bool:
@@ -73,14 +81,20 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         control_hz: float = 500.0, physics_hz: float = 1000.0, duration_s: float | None = None,
         seed: int = 0, *, gain_scale: float = 1.0, mode: str = "physical",
         gains: str | CascadeGains | None = None, noise_pos_m: float = 0.0,
-        noise_att_rad: float = 0.0, ground: bool = False) -> Trace:
+        noise_att_rad: float = 0.0, ground: bool = False, sensors: str | SensorProfile = "none",
+        estimator: str = "truth", ekf_params: EkfParams | None = None) -> Trace:
     """Fly one closed loop. `reference` is a case name (spiral, spiral-wind, spiral-wind-noyaw,
     step, hover: it also sets the default disturbance and duration) or a function t -> Reference.
     `disturbance` is a name, a Disturbance, or None for the case's own.
 
     The paper's vehicle starts at rest at the origin in free air, so by default there is no
-    ground; `ground=True` adds it (z = 0, see sitl.plant)."""
+    ground; `ground=True` adds it (z = 0, see sitl.plant).
+
+    `estimator`: "truth" (the default: the plant's state, plus `noise_pos_m`/`noise_att_rad`) or
+    "ekf" (the `sensors` profile and the EKF with `ekf_params`, aligned on the initial state)."""
     check_cascade(cascade)
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"unknown estimator {estimator!r}; expected one of {', '.join(ESTIMATORS)}")
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
     af = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
@@ -107,6 +121,12 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         plant.motors.reset(af.hover_thrust_n)   # at rest in the air: motors already at hover
     rng = random.Random(seed)
     noisy = noise_pos_m > 0.0 or noise_att_rad > 0.0
+    sensing = None
+    if estimator == "ekf":
+        if literal:
+            raise ValueError("the paper-literal mode has no sensors: it flies on the truth only")
+        sensing = SensingLoop(af, sensors, seed, control_hz, ekf_params)
+        sensing.start(plant.snapshot())
 
     channels = ctl.pos_channels + ctl.att_channels
     n = int(round(duration_s * control_hz))
@@ -124,7 +144,10 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             else:
                 meas = Measurement((s[0], s[1], s[2]), (s[3], s[4], s[5]),
                                    quat_to_euler((s[6], s[7], s[8], s[9])), (s[10], s[11], s[12]))
-            if noisy:
+            true = meas
+            if sensing is not None:
+                meas = sensing.measure(plant.snapshot())
+            elif noisy:
                 gauss = rng.gauss
                 meas = meas._replace(
                     pos_enu_m=tuple(v + gauss(0.0, noise_pos_m) for v in meas.pos_enu_m),
@@ -138,18 +161,20 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             if plant.status is not Status.OK:
                 status = plant.status.value
             thrust = plant.motors.mean_n if not literal else ctl.thrust_cmd_n
-            append((t, meas.pos_enu_m, meas.vel_enu_m_s, meas.att_rad, ref.pos_enu_m, ref.yaw_rad, ctl.target_att, tuple(thrust),
+            append((t, true.pos_enu_m, true.vel_enu_m_s, true.att_rad, ref.pos_enu_m, ref.yaw_rad, ctl.target_att, tuple(thrust),
                     ctl.saturated, [ch.snapshot().disturbance for ch in channels],
-                    plant.last_disturbance))
+                    plant.last_disturbance, meas.pos_enu_m, meas.vel_enu_m_s, meas.att_rad))
             if status != "ok":
                 break
-            if (abs(meas.pos_enu_m[0] - ref.pos_enu_m[0]) > DIVERGED_ERROR_M or abs(meas.pos_enu_m[1] - ref.pos_enu_m[1]) > DIVERGED_ERROR_M
-                    or abs(meas.pos_enu_m[2] - ref.pos_enu_m[2]) > DIVERGED_ERROR_M):
+            tp = true.pos_enu_m
+            if (abs(tp[0] - ref.pos_enu_m[0]) > DIVERGED_ERROR_M or abs(tp[1] - ref.pos_enu_m[1]) > DIVERGED_ERROR_M
+                    or abs(tp[2] - ref.pos_enu_m[2]) > DIVERGED_ERROR_M):
                 status = "diverged"
                 break
     meta = dict(airframe=af.name, controller=cascade, gain_scale=gain_scale, mode=mode,
                 rate_hz=control_hz, physics_hz=physics_hz, duration_s=duration_s, seed=seed,
-                disturbance=dist.describe(), gains=g.name,
+                disturbance=dist.describe(), gains=g.name, estimator=estimator,
+                sensors=sensing.sensors.profile.name if sensing is not None else None,
                 case=reference if isinstance(reference, str) else getattr(reference, "__name__", "custom"))
     return _trace(meta, status, rows)
 
@@ -169,8 +194,9 @@ def _cyclic_gc_paused():
 
 
 def _trace(meta: dict, status: str, rows: list) -> Trace:
-    cols = list(zip(*rows)) if rows else [()] * 11
+    cols = list(zip(*rows)) if rows else [()] * 14
     arr = lambda i, w: np.array(cols[i], dtype=float).reshape(-1, w) if w > 1 else np.array(cols[i], dtype=float)
     return Trace(meta=meta, status=status, t=arr(0, 1), pos=arr(1, 3), vel=arr(2, 3), att=arr(3, 3),
                  ref_pos=arr(4, 3), ref_yaw=arr(5, 1), target_att=arr(6, 3), thrust_n=arr(7, 4),
-                 saturated=np.array(cols[8], dtype=bool), z3=arr(9, 6), dist_true=arr(10, 6))
+                 saturated=np.array(cols[8], dtype=bool), z3=arr(9, 6), dist_true=arr(10, 6),
+                 est_pos=arr(11, 3), est_vel=arr(12, 3), est_att=arr(13, 3))
