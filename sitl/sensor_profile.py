@@ -43,11 +43,13 @@ class SensorProfile:
     gyro_bias_walk_rad_s2_rthz: Vec3 = _ZERO3     # bias random-walk density, rad/s^2/sqrt(Hz)
     gyro_bias_tau_s: float = math.inf             # bias correlation time (inf: pure random walk)
     gyro_turn_on_bias_rad_s: Vec3 = _ZERO3        # 1-sigma constant bias drawn at power-on
+    gyro_bias_rad_s: Vec3 = _ZERO3                # a fixed bias (a calibration residual), added to it
     gyro_vibration_rad_s_rthz: Vec3 = _ZERO3      # extra white density at hover thrust, x thrust/weight
     accel_noise_m_s2_rthz: Vec3 = _ZERO3
     accel_bias_walk_m_s3_rthz: Vec3 = _ZERO3
     accel_bias_tau_s: float = math.inf
     accel_turn_on_bias_m_s2: Vec3 = _ZERO3
+    accel_bias_m_s2: Vec3 = _ZERO3
     accel_vibration_m_s2_rthz: Vec3 = _ZERO3
     # -- magnetometer -------------------------------------------------------------------------
     mag_rate_hz: float = 1000.0                   # at or above the control rate: fresh every tick
@@ -76,7 +78,8 @@ class SensorProfile:
                     raise ValueError("a sensor profile needs a non-empty name")
                 continue
             for x in (v if isinstance(v, tuple) else (v,)):
-                if isinstance(x, bool) or not isinstance(x, (int, float)) or math.isnan(x) or x < 0.0:
+                signed = f.name in ("gyro_bias_rad_s", "accel_bias_m_s2")
+                if isinstance(x, bool) or not isinstance(x, (int, float)) or math.isnan(x) or (x < 0.0 and not signed):
                     raise ValueError(f"sensor profile {f.name} must be numbers >= 0, got {v!r}")
                 if math.isinf(x) and not f.name.endswith("_tau_s"):
                     raise ValueError(f"sensor profile {f.name} must be finite, got {v!r}")
@@ -105,11 +108,13 @@ _KEYS: tuple[tuple[str, str, float], ...] = (
     ("gyro_bias_walk_rad_s2_rthz", "vec3", 1.0),
     ("gyro_bias_tau_s", "tau", math.inf),
     ("gyro_turn_on_bias_rad_s", "vec3", 1.0),
+    ("gyro_bias_rad_s", "signed3", 1.0),
     ("gyro_vibration_rad_s_rthz", "vec3", 1.0),
     ("accel_noise_m_s2_rthz", "vec3", 10.0),
     ("accel_bias_walk_m_s3_rthz", "vec3", 10.0),
     ("accel_bias_tau_s", "tau", math.inf),
     ("accel_turn_on_bias_m_s2", "vec3", 10.0),
+    ("accel_bias_m_s2", "signed3", 10.0),
     ("accel_vibration_m_s2_rthz", "vec3", 10.0),
     ("mag_rate_hz", "rate", 10000.0),
     ("mag_noise_gauss", "number", 1.0),
@@ -141,6 +146,8 @@ def parse_profile(s: Section) -> SensorProfile:
         default = getattr(defaults, key)
         if kind == "vec3":
             values[key] = s.vector(key, 3, list(default), lo=0.0, hi=hi)
+        elif kind == "signed3":
+            values[key] = s.vector(key, 3, list(default), lo=-hi, hi=hi)
         elif kind == "tau":
             values[key] = s.number(key, default, lo=0.0, allow_inf=True)
         elif kind == "rate":

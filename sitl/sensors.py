@@ -11,7 +11,7 @@ time and changing one sensor's figures does not reshuffle another's draws; a pro
 are all zero draws nothing and adds exactly nothing):
 
 - gyroscope, accelerometer (every call, i.e. every control tick of period `imu_period_s`):
-  reading = truth + turn-on bias + bias walk + white noise, per FRD axis. The white noise's
+  reading = truth + fixed bias + turn-on bias + bias walk + white noise, per FRD axis. The white noise's
   per-sample sigma is density / sqrt(period); vibration adds white noise whose density scales
   with total thrust / weight (motor thrusts from the snapshot). The bias walk is a first-order
   Gauss-Markov process, exact in discrete time: b' = phi b + sigma_b sqrt(1 - phi^2) w with
@@ -220,8 +220,10 @@ class Sensors:
         self._gyro_vib = tuple(d * root for d in p.gyro_vibration_rad_s_rthz) if any(p.gyro_vibration_rad_s_rthz) else None
         self._accel_white = tuple(d * root for d in p.accel_noise_m_s2_rthz)
         self._accel_vib = tuple(d * root for d in p.accel_vibration_m_s2_rthz) if any(p.accel_vibration_m_s2_rthz) else None
-        self._gyro_bias0 = tuple(rg.gauss(0.0, s) if s > 0.0 else 0.0 for s in p.gyro_turn_on_bias_rad_s)
-        self._accel_bias0 = tuple(ra.gauss(0.0, s) if s > 0.0 else 0.0 for s in p.accel_turn_on_bias_m_s2)
+        self._gyro_bias0 = tuple(b + (rg.gauss(0.0, s) if s > 0.0 else 0.0)
+                                 for b, s in zip(p.gyro_bias_rad_s, p.gyro_turn_on_bias_rad_s))
+        self._accel_bias0 = tuple(b + (ra.gauss(0.0, s) if s > 0.0 else 0.0)
+                                  for b, s in zip(p.accel_bias_m_s2, p.accel_turn_on_bias_m_s2))
         self._gyro_walk = _Markov(rg, _walk_sigmas(p.gyro_bias_walk_rad_s2_rthz, p.gyro_bias_tau_s),
                                   p.gyro_bias_tau_s, imu_period_s)
         self._accel_walk = _Markov(ra, _walk_sigmas(p.accel_bias_walk_m_s3_rthz, p.accel_bias_tau_s),

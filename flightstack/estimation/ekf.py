@@ -34,10 +34,12 @@ as densities (params module).
 
 Fusion: sequential scalar updates, each gated by its test ratio innovation^2 / (gate^2 S):
 GPS horizontal position (both axes rejected if either fails), GPS height, GPS velocity (3 axes
-together), baro height (z + bb), magnetic heading (yaw from the tilt-compensated field, with the
-declination of quadcommon.geomag). A source whose fusion times out (EKF2_NOAID_TOUT) and then
+together), baro height (z + bb), magnetic heading (the direction of the measured field rotated
+into the world, against magnetic north from the declination of quadcommon.geomag, with the tilt
+terms of its Jacobian). A source whose fusion times out (EKF2_NOAID_TOUT) and then
 returns resets the position and velocity to it, as PX4 does. Without GPS a fake position is
-fused with EKF2_NOAID_NOISE so the velocity cannot run away.
+fused with EKF2_NOAID_NOISE so the velocity cannot run away, and zero velocity while the IMU
+shows the vehicle at rest (on the ground before take-off).
 
 Alignment: on a static period (ALIGN_S, gyro and accelerometer quiet), tilt from the averaged
 specific force, heading from the averaged magnetometer; `reset(known)` instead initialises at a
@@ -86,7 +88,11 @@ IMU_TIMEOUT_US = 100_000
 ALIGN_S = 1.0                                # static period for gravity and heading alignment
 ALIGN_GYRO_MAX_RAD_S = 0.1
 ALIGN_ACCEL_TOL = 0.1                        # | |f| - g | / g while aligning
-FAKE_POS_PERIOD_US = 200_000                 # fake position fusion at 5 Hz without aiding
+FAKE_POS_PERIOD_US = 200_000                 # fake position and zero velocity at 5 Hz without GPS
+REST_GYRO_RAD_S = 0.05                       # at rest: every sample this quiet for REST_S
+REST_ACCEL_TOL = 0.05                        # | |f| - g | / g
+REST_S = 0.5
+ZERO_VEL_NOISE_M_S = 0.1                     # our choice (PX4 fuses zero velocity at rest too)
 OBS_RATE_TOL_US = 1000                       # a fusion window may close this much early
 BIAS_CHECK_FRACTION = 0.75                   # PX4 commander: bias > 0.75 limit + 3 sigma fails
 
@@ -260,6 +266,7 @@ class Ekf:
         self._gps_hgt_started = False
         self._bb_init = False
         self._fake_next_us = 0
+        self._rest_s = 0.0                       # how long the IMU has looked at rest
         self._fake_pos = (0.0, 0.0)
         self._t_h = 0
         self._dt_imu = 0.002
@@ -344,8 +351,8 @@ class Ekf:
             self._gps_pass_since_us = t
         if t - self._gps_pass_since_us >= self.params.EKF2_REQ_GPS_H * 1e6:
             self._gps_checks_passed = True
-        if not self._gps_checks_passed:
-            return
+        if not self._gps_checks_passed or not self._aligned:
+            return                               # (a fix measured before alignment is of no use)
         north, east, down = self.home.to_local(fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
         self._gps_q.append((t - self._gps_delay_us, (east, north, -down), ned_to_enu(fix.vel_ned_m_s),
                             fix.eph_m, fix.epv_m))
@@ -482,6 +489,12 @@ class Ekf:
             self._align(t, accel, gyro)
             return
         self._dt_imu = dt
+        fx, fy, fz = accel
+        if (abs(gyro[0]) < REST_GYRO_RAD_S and abs(gyro[1]) < REST_GYRO_RAD_S and abs(gyro[2]) < REST_GYRO_RAD_S
+                and abs(math.sqrt(fx * fx + fy * fy + fz * fz) - self.g) < REST_ACCEL_TOL * self.g):
+            self._rest_s += dt
+        else:
+            self._rest_s = 0.0
         h = 0.5 * dt
         dth = ((g0[0] + gyro[0]) * h, (g0[1] + gyro[1]) * h, (g0[2] + gyro[2]) * h)
         dvr = ((a0[0] + accel[0]) * h, (a0[1] + accel[1]) * h, (a0[2] + accel[2]) * h)
@@ -693,6 +706,8 @@ class Ekf:
                 self._fake_pos = (self._p[0], self._p[1])
             if not self._gps_aiding:
                 self._fuse_fake_position()
+                if self._rest_s >= REST_S + self._lag_us * 1e-6:
+                    self._fuse_zero_velocity()      # at rest since before the horizon
 
     def _scalar(self, i: int, innov: float, r: float) -> None:
         """Fuse one measurement of state i (H = e_i) into dx and P; innov is against the nominal."""
@@ -781,11 +796,14 @@ class Ekf:
             dp[2] = z_p[2] - self._p[2]
             self._bb -= dp[2]
             self._gps_hgt_started = True
-        dv = [z_v[i] - self._v[i] for i in range(3)] if ctrl & 4 else [0.0, 0.0, 0.0]
+        # The velocity jumps too unless the filter already knows it better than the fix does
+        # (zero-velocity fusion at rest): a noisy jump is otherwise explained away as tilt.
+        reset_v = bool(ctrl & 4) and max(self._P[IV + i, IV + i] for i in range(3)) > p.EKF2_GPS_V_NOISE ** 2
+        dv = [z_v[i] - self._v[i] for i in range(3)] if reset_v else [0.0, 0.0, 0.0]
         self._p = tuple(self._p[i] + dp[i] for i in range(3))
         self._v = tuple(self._v[i] + dv[i] for i in range(3))
         P = self._P
-        idx = [0, 1] + ([2] if dp[2] else []) + ([3, 4, 5] if ctrl & 4 else [])
+        idx = [0, 1] + ([2] if dp[2] else []) + ([3, 4, 5] if reset_v else [])
         var = {0: p.EKF2_GPS_P_NOISE ** 2, 1: p.EKF2_GPS_P_NOISE ** 2, 2: (1.5 * p.EKF2_GPS_P_NOISE) ** 2,
                3: p.EKF2_GPS_V_NOISE ** 2, 4: p.EKF2_GPS_V_NOISE ** 2, 5: p.EKF2_GPS_V_NOISE ** 2}
         for i in idx:
@@ -800,7 +818,7 @@ class Ekf:
         self._gps_aiding = True
         self._resets += 1
         self._track[Source.GPS_POS].record(t_obs, (0.0, 0.0), (var[0], var[1]), (0.0, 0.0), True)
-        if ctrl & 4:
+        if reset_v:
             self._track[Source.GPS_VEL].record(t_obs, (0.0, 0.0, 0.0), (var[3],) * 3, (0.0,) * 3, True)
 
     def _fuse_baro(self, t_obs: int, z: float) -> None:
@@ -826,14 +844,23 @@ class Ekf:
         self._track[Source.BARO].record(t_obs, (innov,), (s,), (ratio,), ok)
 
     def _fuse_mag(self, t_obs: int, m_flu) -> None:
+        """Magnetic heading. The measured field is rotated into the world with the whole estimated
+        attitude, and the measurement is the angle of its horizontal part, which must point at
+        magnetic north. Its Jacobian keeps the tilt terms: with the field's steep inclination a
+        small tilt error moves the levelled field (by up to twice as much at Zurich), and a filter
+        that left them out would be overconfident in its yaw (the NEES test shows it)."""
         p = self.params
-        roll, pitch, yaw = quat_to_euler(self._q)
-        meas = self._heading(m_flu, roll, pitch)
-        innov = wrap_pi(meas - yaw)
-        # d yaw / d dtheta (world-frame rotation error): (sin(roll) R[:,1] + cos(roll) R[:,2]) / cos(pitch)
         R = _rot(self._q)
-        cr, sr, cp = math.cos(roll), math.sin(roll), max(math.cos(pitch), 1e-3)
-        h = np.array([(sr * R[i][1] + cr * R[i][2]) / cp for i in range(3)])
+        mx, my, mz = m_flu
+        wx = R[0][0] * mx + R[0][1] * my + R[0][2] * mz
+        wy = R[1][0] * mx + R[1][1] * my + R[1][2] * mz
+        wz = R[2][0] * mx + R[2][1] * my + R[2][2] * mz
+        h2 = wx * wx + wy * wy
+        if h2 < 1e-6:
+            return                               # no horizontal field to point with
+        innov = wrap_pi(self._mag_north_enu - math.atan2(wy, wx))
+        # the estimate's field is Exp(-dtheta) m_w: d angle / d dtheta = -(m_w x dtheta)_angle
+        h = np.array((-wx * wz / h2, -wy * wz / h2, 1.0))
         P = self._P
         pht = P[:, IT:IT + 3] @ h
         s = float(h @ pht[IT:IT + 3]) + p.EKF2_HEAD_NOISE ** 2
@@ -846,6 +873,15 @@ class Ekf:
             P -= np.outer(k, pht)
             self._inject()
         self._track[Source.MAG].record(t_obs, (innov,), (s,), (ratio,), ok)
+
+    def _fuse_zero_velocity(self) -> None:
+        """At rest without GPS (on the ground before take-off): the velocity is zero, which keeps
+        the tilt and the gyro bias observable (PX4's zero-velocity update)."""
+        r = ZERO_VEL_NOISE_M_S ** 2
+        v = self._v
+        for i in range(3):
+            self._scalar(IV + i, -v[i], r)
+        self._inject()
 
     def _fuse_fake_position(self) -> None:
         """Without GPS hold the horizontal position loosely (PX4's fake position fusion)."""
