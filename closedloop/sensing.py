@@ -93,50 +93,65 @@ CONTROLLERS = (("smc-aladrc", 1.0), ("ladrc", 1.0), ("ladrc", 1.3), ("pid", 1.0)
 
 def estimation_errors(tr, t_from: float = 2.0) -> dict:
     """RMS estimation errors of a trace flown on an estimator (t > t_from): roll/pitch and yaw
-    (deg), velocity (m/s, 3-D), horizontal position and height (m)."""
+    (deg), velocity (m/s, 3-D), horizontal position and height (m); and the amplitude spectral
+    density of the position error in the 2-5 Hz band (m/sqrt(Hz), the largest axis), where the
+    position LESOs (omega0 = 20 rad/s, about 3 Hz) are most sensitive to it (CONTROL.md)."""
+    from scipy.signal import welch
     m = tr.t > t_from
-    if not m.any():
+    if m.sum() < 1024:
         return {}
     da = tr.est_att[m] - tr.att[m]
     da = (da + math.pi) % (2.0 * math.pi) - math.pi
     dv = tr.est_vel[m] - tr.vel[m]
     dp = tr.est_pos[m] - tr.pos[m]
     rms = lambda x: float(np.sqrt(np.mean(x * x)))
+    fs = 1.0 / float(tr.t[1] - tr.t[0])
+    f, psd = welch(dp, fs=fs, nperseg=1024, axis=0)
+    band = (f >= 2.0) & (f <= 5.0)
     return dict(roll_pitch_deg=math.degrees(rms(da[:, :2])), yaw_deg=math.degrees(rms(da[:, 2])),
                 vel_m_s=float(np.sqrt(np.mean(np.sum(dv * dv, axis=1)))),
-                pos_h_m=float(np.sqrt(np.mean(np.sum(dp[:, :2] ** 2, axis=1)))), height_m=rms(dp[:, 2]))
+                pos_h_m=float(np.sqrt(np.mean(np.sum(dp[:, :2] ** 2, axis=1)))), height_m=rms(dp[:, 2]),
+                pos_asd_2_5hz=float(np.sqrt(psd[band].mean(axis=0)).max()))
 
 
 def measure_cases(sensors: str = "px4-gz", estimator: str = "ekf", airframe: str = "iris",
                   control_hz: float = 500.0, seed: int = 0, cases=CASE_NAMES, controllers=CONTROLLERS,
                   out=sys.stdout, **run_kw) -> list[dict]:
-    """Fly each case with each controller on the sensors and the estimator; print one markdown
-    row per flight and return the figures. Tracking RMSE is on the true state."""
+    """Fly each case with each controller on the sensors and the estimator, and again on the
+    truth; print one markdown row per flight and return the figures. Tracking RMSE is on the
+    true state; "vs truth" is the RMS distance between the two flights' true paths (t > 2 s),
+    which isolates what the estimator costs (the step case's RMSE is its step transients')."""
     from closedloop.metrics import actuator_metrics, tracking
     from closedloop.runner import run
     rows = []
-    print("| case | controller | diverged | RMSE t>2 s x/y/z mm | RMSE t>5 s x/y/z mm | est. roll/pitch deg | "
-          "yaw deg | vel m/s | pos h m | height m | sat. frac |", file=out)
-    print("|---|---|---|---|---|---|---|---|---|---|---|", file=out)
+    print("| case | controller | diverged | RMSE t>2 s x/y/z mm | RMSE t>5 s x/y/z mm | vs truth mm | "
+          "est. roll/pitch deg | yaw deg | vel m/s | pos h m | height m | pos err ASD 2-5 Hz m/rtHz | "
+          "sat. frac (on truth) |", file=out)
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|", file=out)
     for case in cases:
         for ctl, scale in controllers:
-            tr = run(airframe, ctl, case, control_hz=control_hz, seed=seed, gain_scale=scale,
-                     sensors=sensors, estimator=estimator, **run_kw)
+            kw = dict(control_hz=control_hz, seed=seed, gain_scale=scale)
+            tr = run(airframe, ctl, case, sensors=sensors, estimator=estimator, **kw, **run_kw)
+            ref = run(airframe, ctl, case, **kw)
             r2, _ = tracking(tr, 2.0)
             r5, _ = tracking(tr, 5.0)
             est = estimation_errors(tr) if estimator == "ekf" else {}
-            act = actuator_metrics(tr)
+            n = min(len(tr.t), len(ref.t))
+            mk = tr.t[:n] > 2.0
+            dev = float(np.sqrt(np.mean(np.sum((tr.pos[:n][mk] - ref.pos[:n][mk]) ** 2, axis=1)))) if mk.any() else math.nan
+            act, act_ref = actuator_metrics(tr), actuator_metrics(ref)
             name = ctl if scale == 1.0 else f"{ctl} x{scale:g}"
             row = dict(case=case, controller=name, diverged=tr.diverged, status=tr.status,
-                       t_end_s=float(tr.t[-1]) if len(tr.t) else 0.0, rmse_2s=r2, rmse_5s=r5,
-                       est=est, sat_fraction=act["sat_fraction"])
+                       t_end_s=float(tr.t[-1]) if len(tr.t) else 0.0, rmse_2s=r2, rmse_5s=r5, vs_truth_m=dev,
+                       est=est, sat_fraction=act["sat_fraction"], sat_fraction_truth=act_ref["sat_fraction"])
             rows.append(row)
             fmt = lambda r: "/".join("-" if r[a] is None else f"{1000 * r[a]:.1f}" for a in "xyz")
             e = lambda k, f: f.format(est[k]) if k in est else "-"
             div = f"yes ({tr.status} at {row['t_end_s']:.1f} s)" if tr.diverged else "no"
-            print(f"| {case} | {name} | {div} | {fmt(r2)} | {fmt(r5)} | {e('roll_pitch_deg', '{:.3f}')} | "
-                  f"{e('yaw_deg', '{:.3f}')} | {e('vel_m_s', '{:.3f}')} | {e('pos_h_m', '{:.3f}')} | "
-                  f"{e('height_m', '{:.3f}')} | {row['sat_fraction']} |", file=out, flush=True)
+            print(f"| {case} | {name} | {div} | {fmt(r2)} | {fmt(r5)} | {1000 * dev:.1f} | "
+                  f"{e('roll_pitch_deg', '{:.3f}')} | {e('yaw_deg', '{:.3f}')} | {e('vel_m_s', '{:.3f}')} | "
+                  f"{e('pos_h_m', '{:.3f}')} | {e('height_m', '{:.3f}')} | {e('pos_asd_2_5hz', '{:.1e}')} | "
+                  f"{row['sat_fraction']:.3f} ({row['sat_fraction_truth']:.3f}) |", file=out, flush=True)
     return rows
 
 
@@ -148,5 +163,6 @@ if __name__ == "__main__":
     ap.add_argument("--estimator", default="ekf", choices=ESTIMATORS)
     ap.add_argument("--airframe", default="iris")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--case", action="append", choices=CASE_NAMES, help="repeatable (default: all three)")
     a = ap.parse_args()
-    measure_cases(a.sensors, a.estimator, a.airframe, seed=a.seed)
+    measure_cases(a.sensors, a.estimator, a.airframe, seed=a.seed, cases=tuple(a.case or CASE_NAMES))
