@@ -32,6 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--physics-hz", type=positive_float, default=1000.0, help="physics rate (default 1000)")
     p.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: the case's)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--estimator", default="truth", choices=("truth", "ekf"),
+                   help="fly on the plant's truth (default) or on sensors and the EKF")
+    p.add_argument("--sensors", default="px4-gz", metavar="PROFILE|FILE",
+                   help="sensor profile for --estimator ekf (default px4-gz; docs/sensors.md)")
     p.add_argument("--json", action="store_true", help="print the metrics entry as JSON")
     args = p.parse_args(argv)
     from closedloop.metrics import evaluate
@@ -42,10 +46,11 @@ def main(argv: list[str] | None = None) -> int:
         kw = dict(airframe=args.airframe, cascade=args.controller, reference=args.case,
                   control_hz=args.rate_hz, physics_hz=args.physics_hz, duration_s=args.duration,
                   seed=args.seed, gain_scale=args.gain_scale, mode=args.mode, gains=args.gains)
+        sensing = dict(estimator="ekf", sensors=args.sensors) if args.estimator == "ekf" else {}
         t0 = time.perf_counter()
-        tr = run(disturbance=dist, **kw)
+        tr = run(disturbance=dist, **kw, **sensing)
         wall = time.perf_counter() - t0
-        calm = run(disturbance="none", **kw) if CASES[args.case].disturbance_t_s is not None else None
+        calm = run(disturbance="none", **kw, **sensing) if CASES[args.case].disturbance_t_s is not None else None
     except (ConfigError, ValueError) as exc:
         fail(p.prog, str(exc))
     entry = evaluate(tr, args.case, calm)
@@ -72,6 +77,13 @@ def main(argv: list[str] | None = None) -> int:
               f"after {d['recover_5cm_s']} s")
     print(f"  peak motor thrust {entry['peak_thrust_n']:.3g} N, saturated {100 * entry['sat_fraction']:.1f} % "
           f"of ticks, effort {entry['effort_n2s']:.0f} N^2 s")
+    if args.estimator == "ekf":
+        from closedloop.sensing import estimation_errors
+        est = estimation_errors(tr)
+        if est:
+            print(f"  estimation ({m['sensors']} sensors, EKF, t > 2 s): roll/pitch {est['roll_pitch_deg']:.3f} deg, "
+                  f"yaw {est['yaw_deg']:.3f} deg, velocity {est['vel_m_s']:.3f} m/s, horizontal position "
+                  f"{est['pos_h_m']:.3f} m, height {est['height_m']:.3f} m")
     return 0 if not tr.diverged else 1
 
 

@@ -156,3 +156,35 @@ def test_position_observer_tolerates_sensor_noise():
     tr = run("iris", "smc-aladrc", "spiral", noise_pos_m=0.002, seed=1)
     m = evaluate(tr, "spiral")
     assert not m["diverged"] and max(m["rmse_m"].values()) < 0.03
+
+
+# -- flying on sensors (closedloop.sensing) --------------------------------------------------
+def test_the_trace_records_the_true_state_and_the_estimate_apart():
+    """With 50 mm of position noise the cascade is given noisy positions (est_pos), but the trace's
+    pos is the plant's own, smooth path: the tracking error no longer contains the noise."""
+    import numpy as np
+    tr = run("iris", "pid", "spiral", duration_s=4.0, noise_pos_m=0.05, seed=2)
+    assert np.std(tr.est_pos - tr.pos, axis=0) == pytest.approx([0.05] * 3, rel=0.1)
+    assert np.abs(np.diff(tr.pos, axis=0)).max() < 0.01           # a few v dt; the noise steps 0.07
+    clean = run("iris", "pid", "spiral", duration_s=1.0)
+    assert (clean.est_pos == clean.pos).all() and (clean.est_att == clean.att).all()
+
+
+def test_flies_on_the_sensors_and_the_ekf():
+    """px4-gz sensors and the EKF (aligned on the known initial state). Measured: RMSE 33/28/21 mm
+    (the estimate's GPS error, which the vehicle follows), horizontal estimation error 40 mm,
+    roll/pitch 0.09 deg, velocity 0.028 m/s."""
+    from closedloop.sensing import estimation_errors
+    tr = run("iris", "smc-aladrc", "spiral", duration_s=10.0, sensors="px4-gz", estimator="ekf")
+    m = evaluate(tr, "spiral")
+    assert not m["diverged"] and max(m["rmse_m"].values()) < 0.07, m["rmse_m"]
+    est = estimation_errors(tr)
+    assert est["pos_h_m"] < 0.08 and est["roll_pitch_deg"] < 0.2 and est["vel_m_s"] < 0.06, est
+    assert (tr.meta["estimator"], tr.meta["sensors"]) == ("ekf", "px4-gz")
+
+
+def test_unknown_estimators_and_literal_sensing_are_refused():
+    with pytest.raises(ValueError, match="unknown estimator 'kalman'"):
+        run("iris", "pid", "spiral", estimator="kalman")
+    with pytest.raises(ValueError, match="paper-literal mode has no sensors"):
+        run("paper", "ladrc", "spiral", mode="paper-literal", estimator="ekf")
