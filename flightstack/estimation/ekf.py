@@ -97,10 +97,6 @@ OBS_RATE_TOL_US = 1000                       # a fusion window may close this mu
 BIAS_CHECK_FRACTION = 0.75                   # PX4 commander: bias > 0.75 limit + 3 sigma fails
 
 
-def _never() -> Measurement:
-    return Measurement((), (), (), False, False, 0, 0, -1)
-
-
 class _Track:
     """Fusion bookkeeping of one measurement, turned into a status Measurement on request."""
     __slots__ = ("innov", "var", "ratio", "fused", "rejected", "n_fused", "n_rejected", "last_fused_us",
@@ -269,7 +265,6 @@ class Ekf:
         self._rest_s = 0.0                       # how long the IMU has looked at rest
         self._fake_pos = (0.0, 0.0)
         self._t_h = 0
-        self._dt_imu = 0.002
         # nominal state at the horizon
         self._p = (0.0, 0.0, 0.0)
         self._v = (0.0, 0.0, 0.0)
@@ -488,7 +483,6 @@ class Ekf:
         if not self._aligned:
             self._align(t, accel, gyro)
             return
-        self._dt_imu = dt
         fx, fy, fz = accel
         if (abs(gyro[0]) < REST_GYRO_RAD_S and abs(gyro[1]) < REST_GYRO_RAD_S and abs(gyro[2]) < REST_GYRO_RAD_S
                 and abs(math.sqrt(fx * fx + fy * fy + fz * fz) - self.g) < REST_ACCEL_TOL * self.g):
