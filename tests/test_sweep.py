@@ -306,10 +306,8 @@ def test_runner_keywords_for_sweeps_keep_the_default_flight_and_do_what_they_say
     late = run("iris", "ladrc", "step", duration_s=1.0, meas_delay_s=0.02)
     assert late.status == "ok" and not (late.pos == base.pos).all()
     noisy = run("iris", "ladrc", "hover", duration_s=0.5, noise_pos_m=0.01, seed=1)
-    true = run("iris", "ladrc", "hover", duration_s=0.5, noise_pos_m=0.01, seed=1, trace_truth=True)
-    assert (noisy.thrust_n == true.thrust_n).all()                  # the same flight...
-    step = lambda tr: float(abs(tr.pos[1:, 0] - tr.pos[:-1, 0]).max())     # per-tick jumps
-    assert step(noisy) > 0.01 and step(true) < 1e-3                     # ...recorded truthfully
+    step = lambda a: float(abs(a[1:, 0] - a[:-1, 0]).max())         # per-tick jumps
+    assert step(noisy.est_pos) > 0.01 and step(noisy.pos) < 1e-3     # measured noisy, recorded true
     with pytest.raises(ValueError, match="meas_delay_s"):
         run("iris", "ladrc", "hover", duration_s=0.1, meas_delay_s=-1.0)
 

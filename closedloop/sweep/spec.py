@@ -35,7 +35,7 @@ from quadcommon.config import ConfigError, Section, load_file
 from closedloop.cases import CASES
 from closedloop.sweep import axes as ax
 from closedloop.sweep.gainset import build
-from closedloop.sweep.worker import METRICS, SITL_METRICS, TWIN_METRICS
+from closedloop.sweep.worker import METRICS, TWIN_METRICS
 
 SCHEMA = 1                # part of every key: bump when a run's meaning changes
 KEYS = ("name", "description", "cases", "controllers", "axes", "draws", "seed", "paired", "airframe",
