@@ -29,6 +29,7 @@ def _nonneg(text: str) -> float:
 
 def parse(argv):
     from flightstack.control.cascade import CASCADES
+    from flightstack.estimator import ESTIMATORS
     p = Parser(prog="python -m flightstack",
                description="The SMC&A-LADRC flight controller. Talks MAVLink to the plant on the sim "
                            "link (lockstep) and to ground stations on its GCS links.")
@@ -45,11 +46,13 @@ def parse(argv):
                    help="parameter file (YAML): loaded at start, written on every change")
     p.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT",
                    help="geodetic origin of the local frame (default 47.397742,8.545594,488)")
-    p.add_argument("--estimator", default="truth", choices=["truth"], help="state estimator (default truth)")
+    p.add_argument("--estimator", default="ekf", choices=ESTIMATORS,
+                   help="ekf: fly on the sensors through the EKF (default); truth: on the plant's ground "
+                        "truth, which the sim link then carries (for reproducing the paper)")
     p.add_argument("--truth-noise-pos", type=_nonneg, default=0.0, metavar="M",
-                   help="white noise added to the true position (m, default 0)")
+                   help="with --estimator truth: white noise added to the true position (m, default 0)")
     p.add_argument("--truth-noise-att", type=_nonneg, default=0.0, metavar="RAD",
-                   help="white noise added to the true attitude (rad, default 0)")
+                   help="with --estimator truth: white noise added to the true attitude (rad, default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the estimator noise (default 0)")
     p.add_argument("--sim-timeout", type=positive_float, default=3.0, metavar="S",
                    help="wall seconds without HIL_SENSOR before the sim link counts as lost (default 3)")

@@ -20,8 +20,9 @@ from quadcommon.geodesy import DEFAULT_HOME, Home
 from flightstack.autostart import Autostart
 from flightstack.commander import WallFacts
 from flightstack.control.gains import load_preset
-from flightstack.core import FlightCore
-from flightstack.estimator import TruthEstimator
+from flightstack.core import FlightCore, ekf_params
+from flightstack.events import PlantRequest
+from flightstack.estimator import make_estimator
 from flightstack.inputs import GpsFix, TruthSample
 from flightstack.mavlink.gcs import GcsServer
 from flightstack.mavlink.links import LinkError
@@ -47,7 +48,8 @@ class FlightController:
         self.registry = build_registry(gains, args.controller)
         self.paramfile = ParamFile(self.registry, args.params)
         home = Home(*args.home) if args.home else Home(*DEFAULT_HOME)
-        est = TruthEstimator(args.truth_noise_pos, args.truth_noise_att, args.seed)
+        est = make_estimator(args.estimator, ekf_params(self.registry), home, af.gravity_m_s2,
+                             args.truth_noise_pos, args.truth_noise_att, args.seed)
         self.core = FlightCore(af, gains, self.registry, args.rate_hz, home, est)
         period_us = int(round(1e6 / args.rate_hz))
         if abs(period_us * args.rate_hz - 1e6) > 1e-3:
@@ -59,7 +61,7 @@ class FlightController:
         if args.autostart:
             from quadcommon.missionfile import load_mission
             self.autostart = Autostart(self.core, load_mission(args.autostart), args.autostart)
-        self.sim = SimPort(args.sim, period_us)
+        self.sim = SimPort(args.sim, period_us, truth=est.wants_truth)
         self.last_tick_us = -1
         self.last_act = b""
         self.arm_wall: float | None = None
@@ -73,6 +75,7 @@ class FlightController:
         for v in values:
             kind = type(v)
             if kind is SensorTick:
+                core.on_imu(v.imu)
                 self.on_tick(v.time_us, now)
             elif kind is TruthSample:
                 core.on_truth(v)
@@ -80,9 +83,11 @@ class FlightController:
                 core.on_gps(v)
             elif kind is SimAck and v.command == 511 and v.result != 0:
                 log(f"error: the plant refused a control period of {self.sim.period_us} us "
-                    "(it must be a whole number of physics steps)")
+                    "(it must be a whole number of physics steps) or the ground truth")
                 self.exit_code = EXIT_SIM_LOST
                 self.stop = True
+            elif kind is SimAck and v.command == 420 and v.result != 0:
+                log("the plant refused a failure injection (see its log)")
 
     def on_tick(self, time_us: int, now: float) -> None:
         sim = self.sim
@@ -105,7 +110,12 @@ class FlightController:
         sim.send(self.last_act)
         # everything below happens while the plant integrates the next step
         self.track_arming(now)
-        self.gcs.on_tick(now)
+        events = self.core.take_events()
+        for ev in events:
+            if type(ev) is PlantRequest:
+                f = ev.failure
+                sim.send(sim.codec.inject_failure(int(f.unit), int(f.kind), f.instance))
+        self.gcs.on_tick(now, events)
 
     def track_arming(self, now: float) -> None:
         armed = self.core.commander.armed

@@ -23,6 +23,8 @@ class Battery:
         self.current_a = 0.0
         self._k = 1.0 / (FIGURE_OF_MERIT * math.sqrt(2.0 * RHO * DISC_AREA_M2) * DRIVE_EFFICIENCY)
 
+    failed = False          # an injected battery failure: it reads empty (the failsafe acts)
+
     def configure(self, capacity_mah: float, cells: int) -> None:
         """A new capacity or cell count (BAT_CAPACITY, BAT_N_CELLS), from now on: the charge
         used so far is kept, so the state of charge follows the new capacity."""
@@ -32,6 +34,8 @@ class Battery:
     @property
     def remaining(self) -> float:
         """State of charge, 0..1."""
+        if self.failed:
+            return 0.0
         return max(0.0, 1.0 - self.used_mah / self.capacity_mah)
 
     @property

@@ -37,6 +37,7 @@ class Readiness:
     estimate: bool
     gps_fix: bool
     battery_ok: bool = True
+    estimate_reason: str = ""          # why the estimate is not valid, in PX4's words
 
 
 @dataclass
@@ -141,7 +142,7 @@ class Commander:
             return ACCEPTED
         reasons = []
         if state is None or not ready.estimate:
-            reasons.append("no state estimate yet")
+            reasons.append(ready.estimate_reason.removeprefix("Preflight Fail: ") or "no state estimate yet")
         elif not ready.gps_fix and not force:
             reasons.append("GPS has no 3D fix yet")
         if not ready.battery_ok and not force:
@@ -280,7 +281,7 @@ class Commander:
             self._landed_timer = 0.0
 
     def _failsafes(self, t: float, state: VehicleState, facts: Facts) -> None:
-        for d in self.failsafes.update(facts, Situation(self.armed, self.flying, self.mode)):
+        for d in self.failsafes.update(facts, Situation(self.armed, self.flying, self.mode, t)):
             self.say(d.text, d.severity)
             if d.mode is not None and d.mode != self.mode:
                 self._enter(t, state, d.mode)

@@ -11,25 +11,32 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from quadcommon import failures as fl
 from quadcommon.airframe import Airframe
 from quadcommon.geodesy import Home
 from flightstack.battery import Battery
 from flightstack.commander import Commander, Readiness, WallFacts
 from flightstack.control.cascade import Cascade, Measurement, Reference
 from flightstack.control.gains import CascadeGains
-from flightstack.estimator import TruthEstimator, finite_sample
-from flightstack.events import Event, Reply, Severity
+from flightstack.estimation import EkfParams
+from flightstack.estimator import TruthEstimator
+from flightstack.events import ACCEPTED, Event, PlantRequest, Reply, Result, Severity
 from flightstack.failsafe import Facts
-from flightstack.inputs import GpsFix, TruthSample, VehicleState
+from flightstack.inputs import GpsFix, ImuSample, TruthSample, VehicleState
 from flightstack.mission.store import MissionStore
 from flightstack.modes import Mode
+from flightstack.motorcheck import MotorCheck
 from flightstack.offboard import OffboardStore
-from flightstack.params import ParamRegistry, cascade_gains, cascade_kind
+from flightstack.params import EKF_NAMES, ParamRegistry, cascade_gains, cascade_kind
 from flightstack.scheduler import Scheduler
 
 NAV_HZ = 50.0                    # commander and navigator
 BATTERY_HZ = 50.0
 REPORT_EVERY = 500               # repeat a recurring problem's message every this many times
+AIRBORNE_CHECK_M = 0.5          # the motor check runs this high above the ground, and higher
+SENSOR_LOST_US = 500_000         # a sensor whose HIL_SENSOR fields stay stale this long is lost
+# HIL_SENSOR_UPDATED_FLAGS of each sensor (MAVLink common)
+SENSOR_FIELDS = {"accelerometer": 0x007, "gyroscope": 0x038, "magnetometer": 0x1C0, "barometer": 0x200 | 0x800}
 
 
 @dataclass
@@ -55,12 +62,17 @@ class FlightCore:
         self.offboard = OffboardStore(params)
         self.commander = Commander(params, {Mode.MISSION: self.mission, Mode.OFFBOARD: self.offboard})
         self.battery = Battery(params.get("BAT_CAPACITY"), int(params.get("BAT_N_CELLS")))
+        self.motor_check = MotorCheck(airframe)
         self._gains = cascade_gains(params, base_gains)
         self._build(cascade_kind(params))
+        self._ekf_params = ekf_params(params)
+        self.estimator.set_params(self._ekf_params)
         self._params_version = params.version
         self._flight_seen = 0
         self._arms_seen = 0
         self.gps: GpsFix | None = None
+        self.imu: ImuSample | None = None
+        self._sensor_seen_us = {name: 0 for name in SENSOR_FIELDS}
         self.time_us = 0
         self.ticks = 0
         self.output = Output([0.0] * 4, False)
@@ -72,16 +84,29 @@ class FlightCore:
 
     # -- inputs --------------------------------------------------------------------------
     def on_truth(self, s: TruthSample) -> None:
-        if not finite_sample(s):
-            self.rejected_inputs += 1
-            return
-        self.estimator.update(s)
+        self.estimator.on_truth(s)
+
+    def on_imu(self, s: ImuSample) -> None:
+        """The HIL_SENSOR of the coming tick: IMU, magnetometer, barometer."""
+        self.imu = s
+        for name, bits in SENSOR_FIELDS.items():
+            if s.fields_updated & bits == bits:
+                self._sensor_seen_us[name] = s.time_us
+        self.estimator.on_imu(s)
 
     def on_gps(self, fix: GpsFix) -> None:
         if not all(math.isfinite(v) for v in (fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
             self.rejected_inputs += 1
             return
         self.gps = fix
+        self.estimator.on_gps(fix)
+
+    def sensors_lost(self) -> tuple[str, ...]:
+        """The sensors whose data has not been updated for SENSOR_LOST_US (none before the first)."""
+        if self.imu is None:
+            return ()
+        t = self.imu.time_us
+        return tuple(n for n, seen in self._sensor_seen_us.items() if t - seen > SENSOR_LOST_US)
 
     @property
     def state(self) -> VehicleState | None:
@@ -92,9 +117,11 @@ class FlightCore:
         return self.time_us * 1e-6
 
     def readiness(self) -> Readiness:
-        return Readiness(estimate=self.estimator.valid,
+        est = self.estimator
+        return Readiness(estimate=est.valid,
                          gps_fix=self.gps is not None and self.gps.fix_type >= 3,
-                         battery_ok=self.battery.remaining > self.params.get("BAT_CRIT_THR"))
+                         battery_ok=self.battery.remaining > self.params.get("BAT_CRIT_THR"),
+                         estimate_reason=est.reason)
 
     # -- requests that span several parts ------------------------------------------------
     def mission_start(self, first) -> Reply:
@@ -116,6 +143,24 @@ class FlightCore:
             cmd.set_mode(self.t, self.state, Mode.MISSION)
         return r
 
+    def inject_failure(self, unit: int, kind: int, instance: int) -> Reply:
+        """MAV_CMD_INJECT_FAILURE, if SYS_FAILURE_EN allows it. A sensor or motor failure is the
+        plant's to apply (a PlantRequest event for the process edge to forward over the sim
+        link); the battery is simulated here."""
+        if self.params.get("SYS_FAILURE_EN") < 0.5:
+            return Reply(Result.DENIED, "Failure injection is disabled (set SYS_FAILURE_EN to 1)")
+        why = fl.check(unit, kind, instance)
+        if why:
+            return Reply(Result.UNSUPPORTED, f"Failure injection: {why}")
+        f = fl.Failure(fl.Unit(unit), fl.Kind(kind), instance)
+        if f.unit is fl.Unit.BATTERY:
+            self.battery.failed = f.kind is fl.Kind.OFF
+        else:
+            self.events.append(PlantRequest(f))
+        self.events.append(Event(Severity.WARNING, f"Failure injected: {f.unit.name.lower()}"
+                                 f"{f' {instance}' if f.unit is fl.Unit.MOTOR else ''} {f.kind.name.lower()}"))
+        return ACCEPTED
+
     def mission_commit(self, items) -> None:
         """A new mission (an upload, a clear, a mission file)."""
         self.events.extend(self.mission.commit(items))
@@ -133,6 +178,10 @@ class FlightCore:
         cmd = self.commander
         just_armed, self._arms_seen = cmd.arms != self._arms_seen, cmd.arms
         if not cmd.armed or just_armed:
+            ekf = ekf_params(p)
+            if ekf != self._ekf_params:
+                self._ekf_params = ekf
+                self.estimator.set_params(ekf)
             kind = cascade_kind(p)
             if Cascade.structure(kind, self._gains) != self._structure:
                 self._build(kind)
@@ -164,9 +213,7 @@ class FlightCore:
         cmd = self.commander
         if self.sched.due("navigator"):
             wall = wall or WallFacts(offboard_fresh=self.offboard.fresh)
-            facts = Facts(gcs_lost=wall.gcs_lost, offboard_fresh=wall.offboard_fresh,
-                          battery_remaining=self.battery.remaining,
-                          mission_replaced=self.mission.take_replaced())
+            facts = self._facts(wall)
             cmd.update(t, state, facts, wall.wall_since_arm_s, self.reference)
             self.events.extend(self.mission.progress(cmd.mode == Mode.MISSION and cmd.armed))
         controls = [0.0, 0.0, 0.0, 0.0]
@@ -176,6 +223,7 @@ class FlightCore:
                 meas = Measurement(state.pos_enu_m, state.vel_enu_m_s, state.att_rad, state.rates_flu_rad_s)
                 if cmd.flight_started != self._flight_seen:
                     self._flight_seen = cmd.flight_started
+                    self.motor_check.reset()
                     idle = self.params.get("MOT_IDLE") * self.airframe.thrust_max_n
                     self.cascade.reset(meas, thrust_n=idle)
                 ref = cmd.reference(t)
@@ -197,6 +245,29 @@ class FlightCore:
             cmd.events.clear()
         return self.output
 
+    def _facts(self, wall: WallFacts) -> Facts:
+        est = self.estimator
+        st = est.status
+        if st is None:                                   # truth: always valid
+            pos_ok = est_ok = est.valid
+        else:
+            pos_ok = st.position_valid and st.velocity_valid
+            est_ok = st.attitude_valid and st.height_valid and not st.imu_timeout
+        return Facts(gcs_lost=wall.gcs_lost, offboard_fresh=wall.offboard_fresh,
+                     battery_remaining=self.battery.remaining,
+                     mission_replaced=self.mission.take_replaced(),
+                     position_ok=pos_ok, estimate_ok=est_ok, sensors_lost=self.sensors_lost(),
+                     motor_failed=self._motor_failed())
+
+    def _motor_failed(self) -> int | None:
+        cmd, st = self.commander, self.state
+        # on or near the ground the ground's reaction looks like a missing motor: only in the air
+        if not cmd.flying or st is None or st.pos_enu_m[2] - cmd.ground_z < AIRBORNE_CHECK_M:
+            return self.motor_check.failed
+        c = self.cascade
+        roll, pitch = c.att_channels[0].snapshot(), c.att_channels[1].snapshot()
+        return self.motor_check.update(self.t, roll.disturbance, pitch.disturbance, c.thrust_cmd_n)
+
     def _nonfinite(self, meas: Measurement) -> list[float]:
         """A non-finite controller output never reaches the motors: restart the cascade at the
         measured state and hold hover thrust for this tick."""
@@ -213,3 +284,9 @@ class FlightCore:
         ItemReached and MissionProgress."""
         ev, self.events = self.events, []
         return ev
+
+
+def ekf_params(reg: ParamRegistry) -> EkfParams:
+    """The EKF2_* parameters in force, typed."""
+    values = reg.values(EKF_NAMES)
+    return EkfParams(**{k: (int(v) if isinstance(getattr(EkfParams, k), int) else v) for k, v in values.items()})

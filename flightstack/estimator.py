@@ -1,19 +1,32 @@
-"""State estimation. `TruthEstimator` passes the plant's ground truth through (optionally with
-seeded noise): the controllers get a perfect state, so flights test the control, not a filter.
+"""State estimation: the one interface the flight core flies on, and its two estimators.
 
-Inputs arrive as typed values from the sim link edge in MAVLink frames (NED/FRD); the estimate
-is in the controller's frames (ENU/FLU) via quadcommon.frames.
+    on_imu(ImuSample), on_gps(GpsFix), on_truth(TruthSample)   inputs (MAVLink frames)
+    state -> VehicleState | None                              the estimate now (ENU/FLU)
+    valid, reason                                             fit to fly on; why not (PX4's words)
+    status -> EkfStatus | None                                health for telemetry (None: truth)
+    set_params(EkfParams)                                     EKF2_* parameters (truth ignores them)
+    wants_truth                                               the sim link must carry ground truth
+
+`ekf` (the default in the SITL pair) is flightstack.estimation.Ekf, on the IMU, barometer,
+magnetometer and GPS. `truth` passes the plant's ground truth through (optionally with seeded
+noise), for reproducing the paper: the controllers get a perfect state, so flights test the
+control, not a filter.
 """
 from __future__ import annotations
 
 import random
 
 from quadcommon.frames import ned_to_enu, quat_ned_frd_to_enu_flu, quat_to_euler, rates_frd_to_flu
-from flightstack.inputs import TruthSample, VehicleState, finite
+from flightstack.estimation import Ekf, EkfParams
+from flightstack.inputs import GpsFix, ImuSample, TruthSample, VehicleState, finite
+
+ESTIMATORS = ("ekf", "truth")
 
 
 class TruthEstimator:
     """Ground truth with optional white noise on position (m) and attitude (rad)."""
+    wants_truth = True
+    status = None
 
     def __init__(self, noise_pos_m: float = 0.0, noise_att_rad: float = 0.0, seed: int = 0):
         self.noise_pos_m = noise_pos_m
@@ -24,6 +37,23 @@ class TruthEstimator:
     @property
     def valid(self) -> bool:
         return self.state is not None
+
+    @property
+    def reason(self) -> str:
+        return "" if self.state is not None else "Preflight Fail: no ground truth from the plant yet"
+
+    def on_imu(self, s: ImuSample) -> None:
+        pass
+
+    def on_gps(self, fix: GpsFix) -> None:
+        pass
+
+    def set_params(self, params: EkfParams) -> None:
+        pass
+
+    def on_truth(self, s: TruthSample) -> None:
+        if finite_sample(s):
+            self.update(s)
 
     def update(self, s: TruthSample) -> VehicleState:
         q = quat_ned_frd_to_enu_flu(s.quat_ned_frd)
@@ -44,3 +74,24 @@ class TruthEstimator:
 
 def finite_sample(s: TruthSample) -> bool:
     return finite((*s.quat_ned_frd, *s.rates_frd_rad_s, *s.pos_ned_m, *s.vel_ned_m_s))
+
+
+class EkfEstimator(Ekf):
+    """The EKF behind the estimator interface."""
+    wants_truth = False
+
+    @property
+    def reason(self) -> str:
+        return "" if self.valid else self.status.reason.value
+
+    def on_truth(self, s: TruthSample) -> None:
+        pass                    # the EKF never reads ground truth
+
+
+def make_estimator(kind: str, params: EkfParams, home, gravity_m_s2: float, noise_pos_m: float = 0.0,
+                   noise_att_rad: float = 0.0, seed: int = 0):
+    if kind == "ekf":
+        return EkfEstimator(params, home, gravity_m_s2)
+    if kind == "truth":
+        return TruthEstimator(noise_pos_m, noise_att_rad, seed)
+    raise ValueError(f"unknown estimator {kind!r}; expected one of {', '.join(ESTIMATORS)}")

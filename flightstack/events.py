@@ -75,3 +75,9 @@ class MissionProgress(NamedTuple):
     seq: int
     total: int
     state: MissionState
+
+
+class PlantRequest(NamedTuple):
+    """Something only the plant can do, for the process edge to forward over the sim link: a
+    failure injected into a sensor or a motor (quadcommon.failures.Failure)."""
+    failure: object

@@ -11,6 +11,12 @@ again when it clears), and each is configured by its PX4-named parameter:
     battery low / critical /    BAT_LOW_THR, BAT_CRIT_THR,   COM_LOW_BAT_ACT 0 warn, 2 land at critical,
       emergency                 BAT_EMERGEN_THR                              3 return at critical, land at emergency
     mission replaced in flight  (always)                     hold
+    position (GPS) lost         the estimator's position     COM_POS_FS_DELAY, then land (PX4's action:
+                                and velocity validity        descend on baro height, dead reckoning)
+    estimator unhealthy         attitude or height invalid   land
+    a sensor lost               HIL_SENSOR fields stale      magnetometer, barometer: report, continue
+    motor failure               detected from the LESO's     COM_ACT_FAIL_ACT 0 report, 1 hold, 2 land,
+                                disturbance estimates        3 return
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ from typing import NamedTuple
 
 from flightstack.events import Severity
 from flightstack.modes import Mode
-from flightstack.params import DLL_ACTIONS, LOW_BAT_ACTIONS, OBL_ACTIONS, ParamRegistry
+from flightstack.params import ACT_FAIL_ACTIONS, DLL_ACTIONS, LOW_BAT_ACTIONS, OBL_ACTIONS, ParamRegistry
 
 _MODES = {"hold": Mode.HOLD, "return": Mode.RTL, "land": Mode.LAND}
 
@@ -32,6 +38,10 @@ class Failsafe(Enum):
     BATTERY_CRITICAL = "battery-critical"
     BATTERY_EMERGENCY = "battery-emergency"
     MISSION_CHANGED = "mission-changed"
+    POSITION_LOSS = "position-loss"
+    ESTIMATOR = "estimator"
+    SENSOR_LOST = "sensor-lost"
+    MOTOR_FAILURE = "motor-failure"
 
 
 @dataclass(frozen=True)
@@ -42,6 +52,10 @@ class Facts:
     offboard_fresh: bool = True
     battery_remaining: float = 1.0        # state of charge, 0..1
     mission_replaced: bool = False        # the mission being flown was replaced by an upload
+    position_ok: bool = True              # the estimator's horizontal position and velocity are valid
+    estimate_ok: bool = True              # its attitude and height are valid, its IMU alive
+    sensors_lost: tuple[str, ...] = ()    # sensors whose data stopped (names)
+    motor_failed: int | None = None       # the motor (1-4) a failure was detected on
 
 
 class Situation(NamedTuple):
@@ -49,6 +63,7 @@ class Situation(NamedTuple):
     armed: bool
     flying: bool
     mode: Mode
+    t: float = 0.0                        # simulated time, s
 
 
 class Decision(NamedTuple):
@@ -64,10 +79,13 @@ class Failsafes:
     def __init__(self, params: ParamRegistry):
         self.p = params
         self.active: set[Failsafe] = set()
+        self.lost_sensors: set[str] = set()
+        self._position_bad_since: float | None = None
 
     def reset(self) -> None:
         """A new flight: every failsafe may act again."""
         self.active.clear()
+        self._position_bad_since = None
 
     def _begin(self, fs: Failsafe) -> bool:
         if fs in self.active:
@@ -82,6 +100,9 @@ class Failsafes:
         self._gcs(f, s, out)
         self._offboard(f, s, out)
         self._battery(f, s, out)
+        self._sensors(f, out)
+        self._estimator(f, s, out)
+        self._motor(f, s, out)
         if f.mission_replaced and s.mode is Mode.MISSION:
             out.append(Decision(Failsafe.MISSION_CHANGED, Mode.HOLD, "Mission changed in flight: holding",
                                 Severity.WARNING))
@@ -131,3 +152,41 @@ class Failsafes:
                                 Severity.CRITICAL))
         elif r < self.p.get("BAT_LOW_THR") and self._begin(Failsafe.BATTERY_LOW):
             out.append(Decision(Failsafe.BATTERY_LOW, None, f"Battery low: {pct}", Severity.WARNING))
+
+    def _sensors(self, f: Facts, out: list) -> None:
+        lost = set(f.sensors_lost)
+        for name in sorted(lost - self.lost_sensors):
+            out.append(Decision(Failsafe.SENSOR_LOST, None, f"{name.capitalize()} lost: continuing without it",
+                                Severity.CRITICAL))
+        for name in sorted(self.lost_sensors - lost):
+            out.append(Decision(Failsafe.SENSOR_LOST, None, f"{name.capitalize()} back", Severity.INFO))
+        self.lost_sensors = lost
+
+    def _estimator(self, f: Facts, s: Situation, out: list) -> None:
+        if not f.estimate_ok:
+            if s.flying and self._begin(Failsafe.ESTIMATOR):
+                out.append(Decision(Failsafe.ESTIMATOR, Mode.LAND, "Failsafe: estimator unhealthy, landing",
+                                    Severity.CRITICAL))
+            return
+        if f.position_ok:
+            self._position_bad_since = None
+            if Failsafe.POSITION_LOSS in self.active:
+                self.active.discard(Failsafe.POSITION_LOSS)
+                out.append(Decision(Failsafe.POSITION_LOSS, None, "Position estimate regained", Severity.INFO))
+            return
+        if not s.flying:
+            return
+        if self._position_bad_since is None:
+            self._position_bad_since = s.t
+        if s.t - self._position_bad_since >= self.p.get("COM_POS_FS_DELAY") and self._begin(Failsafe.POSITION_LOSS):
+            out.append(Decision(Failsafe.POSITION_LOSS, Mode.LAND,
+                                "Failsafe: no position estimate (GPS lost), landing on dead reckoning",
+                                Severity.CRITICAL))
+
+    def _motor(self, f: Facts, s: Situation, out: list) -> None:
+        if f.motor_failed is None or not s.flying or not self._begin(Failsafe.MOTOR_FAILURE):
+            return
+        action = ACT_FAIL_ACTIONS.get(int(self.p.get("COM_ACT_FAIL_ACT")))
+        text = f"Motor failure detected: motor {f.motor_failed}"
+        out.append(Decision(Failsafe.MOTOR_FAILURE, _MODES[action] if action else None,
+                            f"{text}, {action}" if action else text, Severity.EMERGENCY))

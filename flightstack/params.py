@@ -17,6 +17,7 @@ from enum import Enum
 
 from flightstack.control.cascade import CASCADES, CascadeKind
 from flightstack.control.gains import BINDINGS, CascadeGains, apply_values
+from flightstack.estimation import PARAMS as EKF_PARAMS
 
 
 class Apply(Enum):
@@ -72,6 +73,13 @@ class ParamDef:
         return min(max(float(value), self.lo), self.hi)
 
 
+def _ekf_defs() -> list[ParamDef]:
+    """PX4's EKF2 parameters (flightstack/estimation/params.py). They apply while disarmed and at
+    arming, never in flight: a changed delay restarts the filter."""
+    return [ParamDef(e.name, float(e.default), e.min, e.max, e.unit, e.description, integer=e.integer,
+                     apply=Apply.ARM) for e in EKF_PARAMS]
+
+
 def _gain_defs(g: CascadeGains) -> list[ParamDef]:
     return [ParamDef(b.name, b.get(g), b.spec.lo, b.spec.hi, b.spec.unit, b.spec.description,
                      integer=b.spec.integer, apply=Apply.ARM if b.spec.at_arming else Apply.LIVE)
@@ -83,6 +91,7 @@ def _gain_defs(g: CascadeGains) -> list[ParamDef]:
 DLL_ACTIONS = {0: None, 1: "hold", 2: "return", 3: "land"}
 OBL_ACTIONS = {0: "hold", 1: "hold", 3: "return", 4: "land", 5: "hold"}
 LOW_BAT_ACTIONS = {0: None, 2: "land", 3: "return"}
+ACT_FAIL_ACTIONS = {0: None, 1: "hold", 2: "land", 3: "return"}
 
 
 def _vehicle_defs(cascade: str) -> list[ParamDef]:
@@ -122,6 +131,12 @@ def _vehicle_defs(cascade: str) -> list[ParamDef]:
         D("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, "", "battery emergency: land below this state of charge"),
         D("COM_LOW_BAT_ACT", 0, 0, 3, "", "battery failsafe: 0 warn only, 2 land at critical, "
           "3 return at critical and land at emergency", integer=True, choices=tuple(LOW_BAT_ACTIONS)),
+        D("COM_POS_FS_DELAY", 1.0, 0.0, 100.0, "s", "position (GPS) loss in flight: land on baro height and "
+          "dead reckoning after this long (PX4's failsafe action)"),
+        D("COM_ACT_FAIL_ACT", 2, 0, 3, "", "motor failure detected in flight: 0 report only, 1 hold, "
+          "2 land, 3 return", integer=True, choices=tuple(ACT_FAIL_ACTIONS)),
+        D("SYS_FAILURE_EN", 0, 0, 1, "", "allow failure injection (MAV_CMD_INJECT_FAILURE): 0 no, 1 yes",
+          integer=True),
     ]
 
 
@@ -212,7 +227,7 @@ class ParamRegistry:
 
 
 def build_registry(gains: CascadeGains, cascade: str) -> ParamRegistry:
-    reg = ParamRegistry(_vehicle_defs(CascadeKind.parse(cascade).value) + _gain_defs(gains))
+    reg = ParamRegistry(_vehicle_defs(CascadeKind.parse(cascade).value) + _gain_defs(gains) + _ekf_defs())
     for d in reg.defs:
         why = d.check(d.default)
         if why:
@@ -221,6 +236,7 @@ def build_registry(gains: CascadeGains, cascade: str) -> ParamRegistry:
 
 
 GAIN_NAMES = tuple(b.name for b in BINDINGS)
+EKF_NAMES = tuple(e.name for e in EKF_PARAMS)
 
 
 def cascade_kind(reg: ParamRegistry) -> CascadeKind:

@@ -19,10 +19,11 @@ SPIN_S = 0.002             # ... then poll for the next one this long before sle
 
 
 class SimPort:
-    def __init__(self, url: str, period_us: int):
+    def __init__(self, url: str, period_us: int, truth: bool = False):
         kind, host, port = parse_url(url if url.startswith("udp") else "udpout:" + url)
         self.codec = SimLinkCodec()
         self.period_us = period_us
+        self.truth = truth                 # ask the plant for ground truth (the truth estimator)
         self.plant_addr = (socket.gethostbyname(host), port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
@@ -43,7 +44,7 @@ class SimPort:
     def hello(self, now: float) -> None:
         self.last_hello = now
         try:
-            self.sock.sendto(self.codec.hello(self.period_us), self.plant_addr)
+            self.sock.sendto(self.codec.hello(self.period_us, self.truth), self.plant_addr)
         except OSError:
             pass        # the plant is not up yet; try again in a second
 

@@ -1,18 +1,24 @@
 """The flight as the ground station recorded it: telemetry aligned in simulated time, and the
-CSV of it. All rows are in ENU (the frame of the mission files and plots)."""
+CSV of it. All rows are in ENU (the frame of the mission files and plots). With the plant's
+ground truth (groundstation/truth.py) each row also holds the true state and the estimate's
+error against it (`ex_m` ... = estimate minus truth)."""
 from __future__ import annotations
 
 import csv
 import math
 from pathlib import Path
 
-from quadcommon.frames import ned_to_enu
+from quadcommon.frames import ned_to_enu, quat_to_euler, wrap_pi
 from groundstation.client import Gcs
+from groundstation.truth import TruthListener
+
+TRUTH_MATCH_S = 0.011          # a truth sample this close in time describes the same instant
 
 
-def samples(gcs: Gcs, since: int = 0):
-    """Aligned rows: actual (LOCAL_POSITION_NED) and reference (POSITION_TARGET_LOCAL_NED) at the
-    same simulated times, in ENU, with the latest attitude, LESO estimates and motor outputs."""
+def samples(gcs: Gcs, since: int = 0, truth: TruthListener | None = None):
+    """Aligned rows: the estimate (LOCAL_POSITION_NED) and reference (POSITION_TARGET_LOCAL_NED)
+    at the same simulated times, in ENU, with the latest attitude, LESO estimates and motor
+    outputs, and (given the truth) the true state at that time."""
     with gcs.lock:
         ms = gcs._since(since)
     ref = {}
@@ -46,8 +52,26 @@ def samples(gcs: Gcs, since: int = 0):
             if motors is not None:
                 for i in range(4):
                     row[f"motor{i + 1}_pwm"] = getattr(motors, f"servo{i + 1}_raw")
+            if truth is not None:
+                _add_truth(row, truth, att)
             rows.append(row)
     return rows
+
+
+def _add_truth(row: dict, truth: TruthListener, att) -> None:
+    s = truth.at(row["t_s"])
+    if s is None or abs(s.t_s - row["t_s"]) > TRUTH_MATCH_S:
+        return
+    p, v = ned_to_enu(s.pos_ned_m), ned_to_enu(s.vel_ned_m_s)
+    row.update(x_true_m=p[0], y_true_m=p[1], z_true_m=p[2], vx_true_m_s=v[0], vy_true_m_s=v[1],
+               vz_true_m_s=v[2])
+    for a, i in (("x", 0), ("y", 1), ("z", 2)):
+        row[f"e{a}_m"] = row[f"{a}_m"] - p[i]
+        row[f"ev{a}_m_s"] = row[f"v{a}_m_s"] - v[i]
+    if att is not None and abs(att.time_boot_ms / 1000.0 - s.t_s) <= TRUTH_MATCH_S:
+        r, pt, y = quat_to_euler(s.quat_ned_frd)            # NED/FRD, as ATTITUDE
+        row.update(eroll_deg=math.degrees(wrap_pi(att.roll - r)), epitch_deg=math.degrees(wrap_pi(att.pitch - pt)),
+                   eyaw_deg=math.degrees(wrap_pi(att.yaw - y)))
 
 
 def write_csv(path: Path, rows: list) -> None:

@@ -39,8 +39,36 @@ def metrics(plan, flight: dict, rows: list, settle_s: float) -> dict:
     if win:
         err = np.array([(r["x_m"] - r["x_ref_m"], r["y_m"] - r["y_ref_m"], r["z_m"] - r["z_ref_m"]) for r in win])
         out["rmse_m"], out["max_err_m"] = error_stats(err)
+        true = [r for r in win if "x_true_m" in r]
+        if true:           # what the vehicle really did against the reference
+            err = np.array([(r["x_true_m"] - r["x_ref_m"], r["y_true_m"] - r["y_ref_m"],
+                             r["z_true_m"] - r["z_ref_m"]) for r in true])
+            out["rmse_true_m"], out["max_err_true_m"] = error_stats(err)
+    est = estimation(rows)
+    if est:
+        out["estimation"] = est
     if plan.trajectory == "timed-step":
         out["levels"] = level_metrics(plan, flight, rows)
+    return out
+
+
+def estimation(rows: list) -> dict | None:
+    """The estimate against the plant's truth over the whole flight: RMS and max of the
+    horizontal and vertical position, velocity and attitude errors."""
+    true = [r for r in rows if "ex_m" in r]
+    if not true:
+        return None
+    a = lambda keys: np.array([[r[k] for k in keys] for r in true if all(k in r for k in keys)])
+    out = dict(samples=len(true))
+    for name, keys in (("pos_h_m", ("ex_m", "ey_m")), ("pos_v_m", ("ez_m",)),
+                       ("vel_m_s", ("evx_m_s", "evy_m_s", "evz_m_s")),
+                       ("roll_pitch_deg", ("eroll_deg", "epitch_deg")), ("yaw_deg", ("eyaw_deg",))):
+        e = a(keys)
+        if e.size == 0:
+            continue
+        n = np.sqrt(np.sum(e * e, axis=1)) if e.shape[1] > 1 and name != "roll_pitch_deg" else np.abs(e).max(axis=1)
+        rms = float(np.sqrt(np.mean(e * e) * (e.shape[1] if name != "roll_pitch_deg" else 1)))
+        out[name] = dict(rms=round(rms, 6), max=round(float(n.max()), 6))
     return out
 
 
@@ -59,6 +87,10 @@ def level_metrics(plan, flight, rows) -> list:
             continue
         worst = max(max(abs(r["x_m"] - target[0]), abs(r["y_m"] - target[1]), abs(r["z_m"] - target[2]))
                     for r in win)
-        out.append(dict(seq=k, target_m=list(target), from_s=round(t_from, 3), to_s=round(t_end, 3),
-                        max_err_m=worst))
+        lv = dict(seq=k, target_m=list(target), from_s=round(t_from, 3), to_s=round(t_end, 3), max_err_m=worst)
+        true = [r for r in win if "x_true_m" in r]
+        if true:
+            lv["max_err_true_m"] = max(max(abs(r["x_true_m"] - target[0]), abs(r["y_true_m"] - target[1]),
+                                           abs(r["z_true_m"] - target[2])) for r in true)
+        out.append(lv)
     return out

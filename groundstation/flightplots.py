@@ -45,4 +45,20 @@ def plots(out: Path, plan, rows: list, m: dict) -> list[Path]:
         ax.set_ylabel("LESO disturbance (m/s²)"); ax.set_xlabel("simulated time (s)"); ax.legend(fontsize=8)
         fig.tight_layout(); fig.savefig(out / "leso.png", dpi=110); plt.close(fig)
         made.append(out / "leso.png")
+    if any("ex_m" in r for r in rows):
+        tr = [r for r in rows if "ex_m" in r]
+        tt = [r["t_s"] for r in tr]
+        fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+        for a in "xyz":
+            axs[0].plot(tt, [1000 * r[f"e{a}_m"] for r in tr], lw=1, label=a)
+            axs[1].plot(tt, [r[f"ev{a}_m_s"] for r in tr], lw=1, label=a)
+        for k in ("eroll_deg", "epitch_deg", "eyaw_deg"):
+            axs[2].plot(tt, [r.get(k, math.nan) for r in tr], lw=1, label=k[1:-4])
+        axs[0].set_ylabel("position (mm)"); axs[1].set_ylabel("velocity (m/s)"); axs[2].set_ylabel("attitude (deg)")
+        axs[0].set_title(f"{plan.name}: estimate minus the plant's truth (ENU)")
+        for a in axs:
+            a.legend(fontsize=7)
+        axs[-1].set_xlabel("simulated time (s)")
+        fig.tight_layout(); fig.savefig(out / "estimation.png", dpi=110); plt.close(fig)
+        made.append(out / "estimation.png")
     return made

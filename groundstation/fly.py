@@ -26,6 +26,7 @@ from groundstation.flightlog import samples, write_csv
 from groundstation.flightmetrics import metrics
 from groundstation.flightplots import plots
 from groundstation.missionclient import MissionError, upload
+from groundstation.truth import TruthListener
 
 PROG = "scripts/fly"
 M = mavlink
@@ -164,6 +165,12 @@ def parse(argv):
     p.add_argument("--airframe", default="iris", help="with --launch (default iris)")
     p.add_argument("--controller", default="smc-aladrc", choices=CASCADES, help="with --launch")
     p.add_argument("--seed", type=int, default=0, help="with --launch")
+    p.add_argument("--sensors", default=None, metavar="PROFILE|FILE",
+                   help="with --launch: the plant's sensor profile (default: the mission's sensors:, else px4-gz)")
+    p.add_argument("--estimator", default=None, choices=("ekf", "truth"),
+                   help="with --launch: the flight controller's estimator (default ekf)")
+    p.add_argument("--truth-port", type=int, default=None, metavar="PORT",
+                   help="without --launch: listen for the plant's ground truth here (sitl-up --truth-port)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (default out/fly/NAME)")
     p.add_argument("--settle", type=float, default=3.0, help="seconds after the first item before metrics count")
     p.add_argument("--timeout", type=positive_float, default=600.0, help="wall seconds before giving up")
@@ -191,10 +198,15 @@ def main(argv=None) -> int:
     say(f"{PROG}: {describe(plan)}", args.quiet)
     sitl = None
     url = args.connect or "udpin:127.0.0.1:14540"
+    truth = None
+    if args.launch or args.truth_port:
+        truth = TruthListener(args.truth_port or 0)     # the plant's ground truth, to measure against
     if args.launch:
         gcs = Gcs("udpin:127.0.0.1:0")
         cfg = SitlConfig(speed=args.speed, airframe=args.airframe, controller=args.controller, seed=args.seed,
                          disturbance=args.mission if plan.has_disturbance else None,
+                         sensors=args.sensors or plan.sensors, estimator=args.estimator,
+                         failures=args.mission if plan.failures else None, truth_port=truth.port,
                          gcs_port=14550, api_port=gcs.conn.port.getsockname()[1], sim_port=free_udp_port())
         log = open(out / "sitl.log", "w")
         sitl = Sitl(cfg, log=log)
@@ -222,8 +234,10 @@ def main(argv=None) -> int:
             gcs.wait_for(lambda m: True, "HEARTBEAT", timeout=1.5)
         except TimeoutError:
             pass
-        rows = samples(gcs)
+        rows = samples(gcs, truth=truth)
         gcs.close()
+        if truth is not None:
+            truth.close()
         if sitl is not None:
             sitl.stop()
     write_csv(out / "telemetry.csv", rows)
@@ -235,13 +249,21 @@ def main(argv=None) -> int:
     if not args.no_plots:
         plots(out, plan, rows, m)
     if "rmse_m" in m and plan.trajectory != "timed-step":
-        r = m["rmse_m"]
-        print(f"{plan.name}: tracking RMSE {1000 * r['norm']:.1f} mm (x {1000 * r['x']:.1f}, y {1000 * r['y']:.1f}, "
-              f"z {1000 * r['z']:.1f} mm) over t = {m['window_s'][0]:.1f}..{m['window_s'][1]:.1f} s; "
-              f"max {1000 * m['max_err_m']['norm']:.1f} mm")
+        for key, what in (("rmse_true_m", "true position"), ("rmse_m", "estimate")):
+            if key in m:
+                r, mx = m[key], m[key.replace("rmse", "max_err")]
+                print(f"{plan.name}: tracking RMSE of the {what} {1000 * r['norm']:.1f} mm (x {1000 * r['x']:.1f}, "
+                      f"y {1000 * r['y']:.1f}, z {1000 * r['z']:.1f} mm) over t = {m['window_s'][0]:.1f}.."
+                      f"{m['window_s'][1]:.1f} s; max {1000 * mx['norm']:.1f} mm")
     for lv in m.get("levels", []):
-        print(f"{plan.name}: level {lv['seq']} at {lv['target_m']} m: max error {1000 * lv['max_err_m']:.1f} mm "
-              f"over the last 40 % of its hold (t = {lv['from_s']:.1f}..{lv['to_s']:.1f} s)")
+        true = f", true position {1000 * lv['max_err_true_m']:.1f} mm" if "max_err_true_m" in lv else ""
+        print(f"{plan.name}: level {lv['seq']} at {lv['target_m']} m: max error of the estimate "
+              f"{1000 * lv['max_err_m']:.1f} mm{true} over the last 40 % of its hold "
+              f"(t = {lv['from_s']:.1f}..{lv['to_s']:.1f} s)")
+    if "estimation" in m:
+        e = m["estimation"]
+        parts = [f"{k} {v['rms']:.3g} RMS / {v['max']:.3g} max" for k, v in e.items() if isinstance(v, dict)]
+        print(f"{plan.name}: estimate minus truth: " + ", ".join(parts))
     if code == 0:
         print(f"results in {out}/: flight.tlog, telemetry.csv, metrics.json" + ("" if args.no_plots else ", *.png"))
     return code

@@ -66,6 +66,10 @@ class SitlConfig:
     extra_out: list = field(default_factory=list)
     autostart: str | None = None
     cpu: str = "none"
+    sensors: str | None = None          # the plant's sensor profile (name or file); None: its default
+    estimator: str | None = None        # the flight controller's: ekf (its default) or truth
+    truth_port: int | None = None       # the plant sends ground truth to udp 127.0.0.1:PORT
+    failures: str | None = None         # a mission file whose failures: the plant injects
     plant_args: list = field(default_factory=list)
     fc_args: list = field(default_factory=list)
 
@@ -106,6 +110,12 @@ class Sitl:
             plant += ["--physics-hz", str(c.physics_hz)]
         if c.home:
             plant += ["--home", c.home]
+        if c.sensors:
+            plant += ["--sensors", c.sensors]
+        if c.truth_port:
+            plant += ["--truth-out", f"udpout:127.0.0.1:{c.truth_port}"]
+        if c.failures:
+            plant += ["--failures", c.failures]
         plant += c.plant_args
         fc = [py, "-m", "flightstack", "--sim", f"udp:127.0.0.1:{c.sim_port}", "--airframe", c.airframe,
               "--controller", c.controller, "--seed", str(c.seed),
@@ -122,6 +132,8 @@ class Sitl:
             fc += ["--home", c.home]
         if c.autostart:
             fc += ["--autostart", c.autostart]
+        if c.estimator:
+            fc += ["--estimator", c.estimator]
         fc += c.fc_args
         return plant, fc
 
@@ -247,6 +259,15 @@ def parse(argv):
     p.add_argument("--autostart", default=None, help="mission file the flight controller flies on its own")
     p.add_argument("--signing-key", default=None, metavar="HEX",
                    help="MAVLink 2 signing key (64 hex digits): the vehicle refuses unsigned GCS packets")
+    p.add_argument("--sensors", default=None, metavar="PROFILE|FILE",
+                   help="the plant's sensor noise profile: none, px4-gz (default), adis16448, harsh, or a .yaml")
+    p.add_argument("--estimator", default=None, choices=("ekf", "truth"),
+                   help="the flight controller's estimator: ekf (default) or truth (ground truth, for the paper)")
+    p.add_argument("--truth-port", type=port, default=None, metavar="PORT",
+                   help="the plant sends its ground truth (HIL_STATE_QUATERNION + LOCAL_POSITION_NED, 50 Hz) "
+                        "to udp 127.0.0.1:PORT, for logs and metrics; the flight controller never reads it")
+    p.add_argument("--failures", default=None, metavar="FILE",
+                   help="a mission file whose failures: list the plant injects at its simulated times")
     p.add_argument("--cpu", default="none", help="pin both processes to one CPU: none (default), auto, or N")
     p.add_argument("--ready-timeout", type=float, default=30.0, help="wall seconds to wait for the vehicle")
     args = p.parse_args(argv)
@@ -265,7 +286,8 @@ def main(argv=None) -> int:
                      disturbance=args.disturbance, seed=args.seed, gcs_port=args.gcs_port,
                      api_port=args.api_port, sim_port=args.sim_port, rate_hz=args.rate_hz,
                      physics_hz=args.physics_hz, params=args.params, home=args.home,
-                     extra_out=args.out, autostart=args.autostart, cpu=args.cpu,
+                     extra_out=args.out, autostart=args.autostart, cpu=args.cpu, sensors=args.sensors,
+                     estimator=args.estimator, truth_port=args.truth_port, failures=args.failures,
                      fc_args=["--signing-key", args.signing_key] if args.signing_key else [])
     stopping = []
 

@@ -28,10 +28,14 @@ SPIRAL_SAMPLE_S = 0.5
 SPIRAL_LAST_HOLD_S = 2.0     # hold the end point a little before the mission ends
 SPIRAL_YAW_DEG = 60.0
 
+SPIRAL_START_AT_S = 20.0     # simulated time of t = 0 of the spiral: known in advance, so the flight
+                             # can be measured against eq. 37 itself (the EKF is ready at about 11 s)
+
 # eq. 39
 STEP_LEVELS_M = (1.2, 0.2, 3.7)
 STEP_HOLD_S = 5.0
-STEP_START_AT_S = 10.0       # simulated time at which the timed sequence starts
+STEP_START_AT_S = 25.0       # simulated time at which the timed sequence starts (after the EKF is
+                             # ready, about 11 s, takeoff and the flight to the first item)
 STEP_DISTURBANCE_T_S = 12.0  # mission time of the 2 m/s^2 step disturbance
 STEP_DISTURBANCE_ACCEL = (2, 0, 0)
 
@@ -70,6 +74,7 @@ def spiral_text(wind: bool) -> str:
         f"{SPIRAL_DURATION_S:g} s, as a timed spline\n",
         "trajectory: timed-spline\n",
         "frame: local\n",
+        commented(f"start_at_s: {num(SPIRAL_START_AT_S)}", "t = 0 of eq. 37 is this simulated time"),
         commented("takeoff_alt_m: 1.8", "climb to the spiral's start height above home first"),
         commented(f"default_yaw_deg: {SPIRAL_YAW_DEG:g}",
                   "ENU; the takeoff gets it too, so the spiral starts on heading"),

@@ -9,6 +9,7 @@ name: spiral-wind
 description: eq. 37 spiral in eq. 38 wind x0.1, 20 s, as a timed spline
 trajectory: timed-spline
 frame: local
+start_at_s: 20        # t = 0 of eq. 37 is this simulated time
 takeoff_alt_m: 1.8    # climb to the spiral's start height above home first
 default_yaw_deg: 60   # ENU; the takeoff gets it too, so the spiral starts on heading
 disturbance: {type: eq38, scale: 0.1}

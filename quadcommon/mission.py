@@ -61,6 +61,8 @@ class MissionPlan:
     source: str = ""                               # the file it came from
     params: dict = field(default_factory=dict)     # parameters to set before upload
     has_disturbance: bool = False                  # the file names a disturbance for the plant
+    sensors: str | None = None                     # a sensor profile for the plant (its name or file)
+    failures: tuple = ()                           # quadcommon.failures.Scheduled, for the plant
     home: tuple[float, float, float] | None = None # plannedHomePosition (lat, lon, alt AMSL), if given
 
     @property

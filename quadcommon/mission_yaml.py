@@ -5,6 +5,7 @@ import math
 from typing import NamedTuple
 
 from quadcommon.config import Section, load_text
+from quadcommon.failures import load_schedule
 from quadcommon.frames import enu_to_ned, yaw_enu_to_ned
 from quadcommon.mission import (
     DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_LOCAL_NED, FRAME_MISSION, NAV_COMMANDS,
@@ -13,7 +14,7 @@ from quadcommon.mission import (
 from quadcommon.missionfields import MAX_COORD_M, check_length, item_error, lat_lon_alt
 
 START_PARAM = "MIS_START_T"   # s of simulated time before which a timed sequence does not start
-_TOP_KEYS = ("name", "description", "trajectory", "frame", "home", "start_at_s", "params",
+_TOP_KEYS = ("name", "description", "trajectory", "frame", "home", "start_at_s", "params", "sensors", "failures",
              "disturbance", "takeoff_alt_m", "default_yaw_deg", "items")
 _ITEM_KEYS = {
     "waypoint": ("type", "pos", "hold_s", "accept_m", "yaw_deg"),
@@ -106,7 +107,9 @@ def load_yaml(text: str, source: str) -> MissionPlan:
     if timed:
         params[START_PARAM] = start_at_s
     return MissionPlan(items=tuple(items), trajectory=trajectory, name=name, source=source,
-                       params=params, has_disturbance=root.has("disturbance"), home=home)
+                       params=params, has_disturbance=root.has("disturbance"), home=home,
+                       sensors=root.string("sensors") if root.has("sensors") else None,
+                       failures=load_schedule(root))
 
 
 def _yaml_item(s: Section, kind: str, frame: int, is_global: bool, here: _Where,

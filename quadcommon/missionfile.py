@@ -22,6 +22,10 @@ and degrees::
                                    # sequence does not start (-> parameter MIS_START_T)
     params: {MPC_XY_CRUISE: 3}     # set by the uploading tool before upload
     disturbance: {type: eq38}      # for the plant; see below
+    sensors: px4-gz                # for the plant: its sensor profile (name or file)
+    failures:                      # for the plant: failures injected at simulated times
+      - {t_s: 40, unit: gps, type: off}        # unit: gyro accel mag baro gps motor battery;
+                                               # type: off stuck wrong (gps) ok; instance (motor 1-4)
     takeoff_alt_m: 1.5             # optional: a NAV_TAKEOFF before the items
     default_yaw_deg: 60            # ENU yaw (from east, counter-clockwise) of items without one
     items:

@@ -11,7 +11,8 @@ import sys
 
 from quadcommon.airframe import load_airframe
 from quadcommon.cli import Parser, fail, port, positive_float
-from quadcommon.config import ConfigError
+from quadcommon.config import ConfigError, load_file
+from quadcommon.failures import load_schedule
 from quadcommon.geodesy import DEFAULT_HOME, Home, parse_home
 from sitl import app, disturbances
 from sitl.sensor_profile import DEFAULT_PROFILE, load_profile, profile_names
@@ -72,7 +73,23 @@ def build_parser() -> Parser:
     p.add_argument("--fc-timeout", type=positive_float, default=5.0, metavar="SECONDS",
                    help="wall seconds without the awaited actuator message before giving up (default 5)")
     p.add_argument("--stats", metavar="FILE", help="write run statistics as JSON to FILE at exit")
+    p.add_argument("--truth-out", action="append", default=[], metavar="URL",
+                   help="send the ground truth (HIL_STATE_QUATERNION + LOCAL_POSITION_NED) to this UDP "
+                        "address, udpout:HOST:PORT; repeatable. The flight controller never reads it")
+    p.add_argument("--truth-hz", type=positive_float, default=50.0, metavar="HZ",
+                   help="rate of the ground-truth output (default 50)")
+    p.add_argument("--failures", default=None, metavar="FILE",
+                   help="a mission (or any YAML) file whose failures: list is injected at its simulated times")
     return p
+
+
+def truth_addr(text: str) -> tuple[str, int]:
+    parts = text.split(":")
+    if len(parts) == 3 and parts[0] in ("udpout", "udp"):
+        parts = parts[1:]
+    if len(parts) != 2 or not parts[1].isdigit() or not 0 < int(parts[1]) < 65536:
+        raise ValueError(f"--truth-out must be udpout:HOST:PORT, got {text!r}")
+    return (parts[0] or "127.0.0.1", int(parts[1]))
 
 
 def options(args: argparse.Namespace) -> app.Options:
@@ -83,7 +100,9 @@ def options(args: argparse.Namespace) -> app.Options:
         seed=args.seed, port=args.port, physics_hz=args.physics_hz, speed=args.speed,
         home=args.home, gps_warmup_s=args.gps_warmup,
         sensors=load_profile("none" if args.no_noise else args.sensors),
-        fc_timeout_s=args.fc_timeout, stats_path=args.stats)
+        fc_timeout_s=args.fc_timeout, stats_path=args.stats,
+        truth_out=tuple(truth_addr(u) for u in args.truth_out), truth_hz=args.truth_hz,
+        failures=load_schedule(load_file(args.failures)) if args.failures else ())
 
 
 def main(argv: list[str] | None = None) -> int:

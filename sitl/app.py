@@ -38,9 +38,10 @@ from sitl.pacing import Pacer
 from sitl.plant import Plant, Status
 from sitl.sensor_profile import SensorProfile, load_profile
 from sitl.sensors import Sensors
-from sitl.simlink import (CMD_SET_MESSAGE_INTERVAL, INVALID, RESULT_ACCEPTED,
-                          RESULT_DENIED, UNDECODABLE, UNEXPECTED, Actuators, Decoder, Encoder,
-                          Hello, Rejected)
+from quadcommon import failures as fl
+from sitl.simlink import (CMD_INJECT_FAILURE, CMD_SET_MESSAGE_INTERVAL, INVALID, RESULT_ACCEPTED,
+                          RESULT_DENIED, RESULT_UNSUPPORTED, UNDECODABLE, UNEXPECTED, Actuators,
+                          Decoder, Encoder, Hello, InjectFailure, Rejected, TruthRequest)
 
 EXIT_STOPPED = 0
 EXIT_SOCKET = 1
@@ -83,6 +84,9 @@ class Options:
     fc_timeout_s: float = 5.0
     stats_path: str | None = None
     host: str = "127.0.0.1"
+    truth_out: tuple[tuple[str, int], ...] = ()      # observers of the ground truth (udp)
+    truth_hz: float = 50.0
+    failures: tuple[fl.Scheduled, ...] = ()          # failures to inject at simulated times
 
 
 class _Stop(Exception):
@@ -159,6 +163,8 @@ class PlantProcess:
         self.period_us = 0
         self.substeps = 0
         self.fc_addr = None
+        self.truth_to_fc = False            # the flight controller flies on ground truth
+        self.failures = fl.Schedule(opts.failures)
         self.pacer: Pacer | None = None
         self.sock: socket.socket | None = None
         self._buf = bytearray(RECV_BUFFER_BYTES)
@@ -239,6 +245,8 @@ class PlantProcess:
             for item in self.decoder.decode(view[:n]):
                 if type(item) is Hello and self.fc_addr is None:
                     self._hello(item, addr)
+                elif type(item) is TruthRequest and addr == self.fc_addr:
+                    self._truth_request(item, addr)
                 elif type(item) is Actuators:
                     self._drop(STALE, f"dropped HIL_ACTUATOR_CONTROLS t={item.time_usec} us from "
                                       f"{_addr(addr)}: no flight controller has connected yet")
@@ -264,6 +272,42 @@ class PlantProcess:
             self.substeps = steps
             self.log.line(f"flight controller at {_addr(addr)}, control period {self.period_us} us")
 
+    def _truth_request(self, req: TruthRequest, addr) -> None:
+        """The flight controller's `truth` estimator asks for ground truth in every step."""
+        ok = req.interval_us <= 0.0 or req.interval_us == self.period_us
+        self._send(self.encoder.command_ack(CMD_SET_MESSAGE_INTERVAL, RESULT_ACCEPTED if ok else RESULT_DENIED,
+                                            req.system_id, req.component_id), addr)
+        if ok:
+            self.truth_to_fc = req.interval_us > 0.0
+
+    def _inject(self, f: fl.Failure) -> str | None:
+        """Apply a failure where a real one happens (the sensors, the motors); returns why it
+        cannot be, or None."""
+        why = fl.check(f.unit, f.kind, f.instance)
+        if why is None and f.unit not in fl.PLANT_UNITS:
+            why = f"the {fl.Unit(f.unit).name.lower()} is simulated by the flight controller"
+        if why:
+            return why
+        if f.unit is fl.Unit.MOTOR:
+            self.plant.motors.working[f.instance - 1] = f.kind is fl.Kind.OK
+        else:
+            self.sensors.inject_failure(int(f.unit), int(f.kind), f.offset_ned_m)
+        self.log.line(f"failure injected at t={self.plant.t_s:.3f} s: {fl.Unit(f.unit).name.lower()}"
+                      f"{f' {f.instance}' if f.unit is fl.Unit.MOTOR else ''} {fl.Kind(f.kind).name.lower()}")
+        return None
+
+    def _inject_command(self, cmd: InjectFailure, addr) -> None:
+        """MAV_CMD_INJECT_FAILURE forwarded by the flight controller (which checked it)."""
+        try:
+            f = fl.Failure(fl.Unit(int(cmd.unit)), fl.Kind(int(cmd.kind)), int(cmd.instance))
+            why = self._inject(f)
+        except (ValueError, OverflowError) as exc:
+            why = str(exc)
+        if why:
+            self.log.limited("failure", f"failure injection refused: {why}")
+        self._send(self.encoder.command_ack(CMD_INJECT_FAILURE, RESULT_UNSUPPORTED if why else RESULT_ACCEPTED,
+                                            cmd.system_id, cmd.component_id), addr)
+
     # -- lockstep ------------------------------------------------------------------------------
     def _lockstep(self) -> tuple[int, str]:
         opts = self.opts
@@ -279,6 +323,9 @@ class PlantProcess:
         step = plant.step
         OK = Status.OK
         gps_due = sensors.gps_due
+        truth_out = self.opts.truth_out
+        truth_every = max(1, round(1e6 / self.opts.truth_hz / period_us)) if truth_out else 0
+        failures = self.failures
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         pacer.start(0.0)
@@ -288,14 +335,22 @@ class PlantProcess:
             # The sensor model schedules the fixes (its rate, measured at the first step at or
             # after each mark, delivered after its delay); at most one is due per step while the
             # GPS rate is below the control rate, and the newest wins if ever two are.
+            t_s = t_us * 1e-6
+            if failures.entries:
+                for f in failures.due(t_s):
+                    self._inject(f)
             fixes = gps_due(state)
             gps = fixes[-1] if fixes else None
             truth = sensors.truth(state)
-            datagram = encoder.step(t_us, sensors.inertial(state, truth), truth, gps)
-            t_s = t_us * 1e-6
+            datagram = encoder.step(t_us, sensors.inertial(state, truth), truth if self.truth_to_fc else None, gps)
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
             cmd = exchange(t_us, datagram)
+            if truth_every and self.steps % truth_every == 0:
+                # to the observers, while the flight controller computes the next step
+                data = encoder.truth(t_us, truth)
+                for addr in truth_out:
+                    self._send(data, addr)
             for _ in range(substeps):
                 status = step(cmd)
             if status is not OK:
@@ -367,6 +422,10 @@ class PlantProcess:
                 self._rejected(item, addr)
             elif kind is Hello:
                 self._hello(item, addr)   # a repeated handshake crossed the first step: re-ACK
+            elif kind is TruthRequest:
+                self._truth_request(item, addr)
+            elif kind is InjectFailure:
+                self._inject_command(item, addr)
             # a Heartbeat needs nothing: it only precedes a Hello
         return got
 
@@ -439,6 +498,7 @@ class PlantProcess:
             "missed_fraction": p.missed_fraction if p else None,
             "slips": p.slips if p else 0,
             "retransmits": self.retransmits,
+            "truth_to_flight_controller": self.truth_to_fc,
             "dropped": dict(self.dropped),
             "rejected": dict(self.rejected),
         }

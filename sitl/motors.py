@@ -22,6 +22,7 @@ class MotorBank:
         self._rz = alloc[3]
         self.thrust_n = [0.0, 0.0, 0.0, 0.0]   # state: current thrust of each motor
         self.mean_n = [0.0, 0.0, 0.0, 0.0]     # mean over the last step
+        self.working = [True, True, True, True]   # a failed motor spins down, whatever it is told
 
     def reset(self, thrust_n: float = 0.0) -> None:
         self.thrust_n = [thrust_n] * 4
@@ -34,8 +35,9 @@ class MotorBank:
         state = self.thrust_n
         mean = self.mean_n
         ue, um, de, dm = self.up_end, self.up_mean, self.down_end, self.down_mean
+        working = self.working
         for i in (0, 1, 2, 3):
-            u = cmd[i]
+            u = cmd[i] if working[i] else 0.0
             d = tmax * (0.0 if u < 0.0 else (1.0 if u > 1.0 else u)) - state[i]
             if d >= 0.0:
                 mean[i] = state[i] + um * d

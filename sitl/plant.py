@@ -18,6 +18,9 @@ from sitl.motors import MotorBank
 
 POSITION_LIMIT_M = 1.0e4
 RATE_LIMIT_RAD_S = 200.0
+GEAR_DECEL_M_S2 = 100.0        # the landing gear and the ground stop the vehicle at most this hard
+LEVEL_TAU_S = 0.05             # a vehicle at rest but tilted rocks level on its gear in about this
+LEVEL_RAD = 1e-4               # ... until this close to level
 
 
 class Status(str, Enum):
@@ -35,7 +38,7 @@ class PlantState:
     vel_enu_m_s: tuple[float, float, float]
     quat_enu_flu: tuple[float, float, float, float]
     rates_flu_rad_s: tuple[float, float, float]
-    accel_enu_m_s2: tuple[float, float, float]   # mean kinematic acceleration over the last step
+    accel_enu_m_s2: tuple[float, float, float]   # mean kinematic acceleration since the last snapshot
     thrust_n: tuple[float, float, float, float]
     disturbance: tuple[float, ...]              # accelerations applied over the last step
     on_ground: bool
@@ -66,6 +69,8 @@ class Plant:
         self.t_s = 0.0
         self.status = Status.OK
         self._accel = (0.0, 0.0, 0.0)
+        self._t_snap = 0.0
+        self._v_snap = (self.s[3], self.s[4], self.s[5])
         self.last_disturbance = (0.0,) * 6
         self.ground = ground
         self.on_ground = ground and self.s[2] <= 0.0
@@ -87,29 +92,39 @@ class Plant:
             s = self._ground(s, f_n, dist)
         else:
             self.on_ground = False
-        inv_h = 1.0 / h
-        self._accel = ((s[3] - s0[3]) * inv_h, (s[4] - s0[4]) * inv_h, (s[5] - s0[5]) * inv_h)
         self.last_disturbance = dist
         self.s = s
         self._check()
         return self.status
 
     def _ground(self, s: list[float], f_n: float, dist) -> list[float]:
-        """The vehicle rests on z = 0 and cannot fall through it. While thrust cannot lift it,
-        the landing gear holds it level (yaw kept) and still."""
+        """The vehicle rests on z = 0 and cannot fall through it. The landing gear absorbs a
+        touchdown within GEAR_DECEL_M_S2 (about 10 g: an impact is spread over milliseconds, as
+        on real legs, so the accelerometer sees it within its range and its delta velocity is
+        the true one); while thrust cannot lift the vehicle, friction stops it within the same
+        bound, the gear rocks it level at rates the gyro senses, and then holds it level and
+        still (yaw kept). Nothing here changes the state faster than a real IMU would see."""
         s[2] = 0.0
+        dv = GEAR_DECEL_M_S2 * self.h_s
         if s[5] < 0.0:
-            s[5] = 0.0
+            s[5] = min(0.0, s[5] + dv)
         qw, qx, qy, qz = s[6], s[7], s[8], s[9]
         lift = f_n * self.params.inv_m * (1.0 - 2.0 * (qx * qx + qy * qy)) - self.params.g + dist[2]
         if lift <= 0.0:
-            yaw = quat_to_euler((qw, qx, qy, qz))[2]
-            s[3:6] = (0.0, 0.0, 0.0)
-            s[6:10] = euler_to_quat(0.0, 0.0, yaw)
-            s[10:13] = (0.0, 0.0, 0.0)
-            self.on_ground = True
-        else:
-            self.on_ground = False
+            for i in (3, 4):
+                v = s[i]
+                s[i] = 0.0 if -dv <= v <= dv else (v - dv if v > 0.0 else v + dv)
+            if s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0:
+                roll, pitch, yaw = quat_to_euler((qw, qx, qy, qz))
+                if abs(roll) < LEVEL_RAD and abs(pitch) < LEVEL_RAD:
+                    s[6:10] = euler_to_quat(0.0, 0.0, yaw)
+                    s[10:13] = (0.0, 0.0, 0.0)
+                    self.on_ground = True
+                    return s
+                # the gear rocks the vehicle level (at rates the gyro senses), not in one step
+                k = 1.0 / LEVEL_TAU_S
+                s[10], s[11], s[12] = -k * roll, -k * pitch, 0.0
+        self.on_ground = False
         return s
 
     def _check(self) -> None:
@@ -124,7 +139,16 @@ class Plant:
             self.status = Status.OVER_SPIN
 
     def snapshot(self) -> PlantState:
+        """The state now; its acceleration is the mean since the previous snapshot (the velocity
+        change over that time), so that an IMU sampled once per snapshot integrates to the true
+        delta velocity even across a touchdown."""
         s = self.s
+        dt = self.t_s - self._t_snap
+        if dt > 0.0:
+            v0 = self._v_snap
+            k = 1.0 / dt
+            self._accel = ((s[3] - v0[0]) * k, (s[4] - v0[1]) * k, (s[5] - v0[2]) * k)
+            self._t_snap, self._v_snap = self.t_s, (s[3], s[4], s[5])
         return PlantState(self.t_s, (s[0], s[1], s[2]), (s[3], s[4], s[5]),
                           (s[6], s[7], s[8], s[9]), (s[10], s[11], s[12]), self._accel,
                           tuple(self.motors.thrust_n), self.last_disturbance, self.on_ground)

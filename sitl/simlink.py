@@ -42,6 +42,8 @@ _COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 _OUTGOING = (_HIL_GPS, _HIL_STATE_QUATERNION, _LOCAL_POSITION_NED, MSG_ID_HIL_SENSOR, _COMMAND_ACK)
 _INCOMING = (_HIL_ACTUATOR_CONTROLS, _HEARTBEAT, _COMMAND_LONG)
 CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+CMD_INJECT_FAILURE = mavlink.MAV_CMD_INJECT_FAILURE
+RESULT_UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 RESULT_ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 RESULT_DENIED = mavlink.MAV_RESULT_DENIED
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -73,6 +75,23 @@ class Actuators(NamedTuple):
     controls: tuple[float, float, float, float]  # front-right, front-left, rear-left, rear-right
     armed: bool                         # MAV_MODE_FLAG_SAFETY_ARMED
     lockstep: bool                      # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+
+
+class TruthRequest(NamedTuple):
+    """SET_MESSAGE_INTERVAL(HIL_STATE_QUATERNION): the flight controller flies on ground truth
+    (its `truth` estimator) and wants it in every step; an interval <= 0 stops it."""
+    interval_us: float
+    system_id: int
+    component_id: int
+
+
+class InjectFailure(NamedTuple):
+    """MAV_CMD_INJECT_FAILURE forwarded by the flight controller: (unit, type, instance) raw."""
+    unit: float
+    kind: float
+    instance: float
+    system_id: int
+    component_id: int
 
 
 class Rejected(NamedTuple):
@@ -122,6 +141,10 @@ def _typed(f: Frame):
         return Heartbeat(f.system_id, f.component_id)
     if m.command == CMD_SET_MESSAGE_INTERVAL and m.param1 == MSG_ID_HIL_SENSOR:   # COMMAND_LONG
         return Hello(m.param2, f.system_id, f.component_id)
+    if m.command == CMD_SET_MESSAGE_INTERVAL and m.param1 == _HIL_STATE_QUATERNION:
+        return TruthRequest(m.param2, f.system_id, f.component_id)
+    if m.command == CMD_INJECT_FAILURE:
+        return InjectFailure(m.param1, m.param2, m.param3, f.system_id, f.component_id)
     return Rejected(UNEXPECTED, f"COMMAND_LONG {m.command} (param1 {m.param1:g})")
 
 
@@ -156,21 +179,29 @@ class Encoder:
     def __init__(self):
         self._fast = FastEncoder(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID, _OUTGOING)
 
+    def truth(self, time_usec: int, truth: TruthSample) -> bytes:
+        """Ground truth: HIL_STATE_QUATERNION then LOCAL_POSITION_NED (its float position; the
+        degE7 latitude carries only 1.1 cm)."""
+        encode = self._fast.encode
+        # time_boot_ms, x, y, z, vx, vy, vz
+        return (encode(_HIL_STATE_QUATERNION, _state_values(time_usec, truth))
+                + encode(_LOCAL_POSITION_NED, ((time_usec // 1000) & 0xFFFFFFFF, *truth.pos_ned_m,
+                                               *truth.vel_ned_m_s)))
+
     def command_ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
         # command, result, progress, result_param2, target_system, target_component
         return self._fast.encode(_COMMAND_ACK, (command, result, 0, 0, target_system, target_component))
 
-    def step(self, time_usec: int, sensor: InertialSample, truth: TruthSample,
+    def step(self, time_usec: int, sensor: InertialSample, truth: TruthSample | None,
              gps: GpsSample | None) -> bytes:
-        """One step's datagram at simulated time time_usec (us)."""
+        """One step's datagram at simulated time time_usec (us); ground truth only when given
+        (the flight controller asked for it)."""
         encode = self._fast.encode
         parts = []
         if gps is not None:
             parts.append(encode(_HIL_GPS, _gps_values(time_usec, gps)))
-        parts.append(encode(_HIL_STATE_QUATERNION, _state_values(time_usec, truth)))
-        # time_boot_ms, x, y, z, vx, vy, vz
-        parts.append(encode(_LOCAL_POSITION_NED, ((time_usec // 1000) & 0xFFFFFFFF, *truth.pos_ned_m,
-                                                  *truth.vel_ned_m_s)))
+        if truth is not None:
+            parts.append(self.truth(time_usec, truth))
         # time_usec, xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, abs_pressure,
         # diff_pressure, pressure_alt, temperature, fields_updated, id
         parts.append(encode(MSG_ID_HIL_SENSOR, (

@@ -11,21 +11,27 @@ import tempfile
 from pathlib import Path
 
 from groundstation.client import Gcs
+from groundstation.truth import TruthListener
 from groundstation.launcher import Sitl, SitlConfig, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
+PREARM = 0x10000000             # MAV_SYS_STATUS_PREARM_CHECK
 
 
 class Pair:
     """A running pair plus a GCS client listening on its GCS port."""
 
-    def __init__(self, speed="max", plant_args=(), fc_args=(), gcs_port=None, gcs=None, **cfg):
+    def __init__(self, speed="max", plant_args=(), fc_args=(), gcs_port=None, gcs=None, ready=True, **cfg):
+        """`ready`: wait until the vehicle reports ready to arm (SYS_STATUS PREARM_CHECK healthy:
+        the EKF aligned and using GPS, about 11 s of simulated time), as a ground station does."""
         self.gcs = gcs or Gcs("udpin:127.0.0.1:0")
+        self.truth = TruthListener()           # the plant's ground truth, to measure against
         if gcs_port is None:
             gcs_port = self.gcs.conn.port.getsockname()[1]
         self.log_path = Path(tempfile.mkstemp(prefix="sitl-", suffix=".log")[1])
         self.cfg = SitlConfig(speed=speed, gcs_port=gcs_port, api_port=free_udp_port(),
                               sim_port=free_udp_port(), plant_args=list(plant_args),
+                              truth_port=cfg.pop("truth_port", None) or self.truth.port,
                               fc_args=list(fc_args), **cfg)
         self._log = open(self.log_path, "w")
         self.sitl = Sitl(self.cfg, log=self._log)
@@ -35,6 +41,12 @@ class Pair:
             self.close()
             raise RuntimeError(f"SITL did not start: {why}\n{self.log()}")
         self.gcs.wait_heartbeat(10.0)
+        if ready:
+            try:
+                self.gcs.wait_for(lambda m: m.onboard_control_sensors_health & PREARM, "SYS_STATUS", timeout=30.0)
+            except TimeoutError:
+                self.close()
+                raise RuntimeError(f"the vehicle did not report ready to arm\n{self.log()}") from None
 
     @property
     def client_addr(self):
@@ -61,7 +73,13 @@ class Pair:
             self.sitl.stop()
         finally:
             self.gcs.close()
+            self.truth.close()
             self._log.close()
+
+    def true_ned(self):
+        """The plant's true position (NED m from home) now."""
+        s = self.truth.latest
+        return None if s is None else s.pos_ned_m
 
 
 def run_cli(*args, timeout=60):

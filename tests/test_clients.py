@@ -454,7 +454,11 @@ def test_mavsdk_mission_raw_flies_the_qgc_plan(tmp_path):
         await sdk.mission_raw.start_mission()
         await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.MISSION, 10.0,
                     "flight mode MISSION")
-        # the plan ends with RTL: MAVSDK sees the mission through to its last item
+        # the plan ends with RTL: the square is flown once its last item is current
+        await first(sdk.mission_raw.subscribe_mission_progress(), lambda p: p.current == p.total - 1, 60.0,
+                    "mission progress at the RTL item")
+        square = list(sdk.track)
+        # MAVSDK sees the mission through to its last item
         progress = await first(sdk.mission_raw.subscribe_mission_progress(),
                                lambda p: p.current == p.total, 60.0, "mission progress current == total")
         assert progress.total == len(plan.items)
@@ -462,7 +466,7 @@ def test_mavsdk_mission_raw_flies_the_qgc_plan(tmp_path):
         await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 20.0, "disarmed after landing")
         assert await sdk.mission_raw.is_mission_finished()
         for lat, lon, alt in corners:
-            d, a = closest_pass(sdk.track, lat, lon)
+            d, a = closest_pass(square, lat, lon)
             assert d < 1.0, f"corner {lat:.7f},{lon:.7f} missed by {d:.2f} m"
             assert a == pytest.approx(alt, abs=0.5)
         pos = await sdk.telemetry.position()

@@ -1,10 +1,17 @@
-"""scripts/fly flying the committed missions through the real pair over UDP, and the headless
-autostart's determinism. Bands over simulated time, from the tool's own metrics.json."""
+"""scripts/fly flying the committed missions through the real pair over UDP, on the EKF and the
+px4-gz sensors, and the headless autostart's determinism. Bands over simulated time, about 2.5
+times what was measured (in the comments), against the plant's ground truth and the paper's own
+equation, not only what the vehicle reports about itself."""
+import csv
 import json
+import math
 
+import numpy as np
 import pytest
 
-from tests.sitl_harness import Pair, run_cli
+from closedloop.cases import spiral
+from quadcommon.missionfile import load_mission
+from tests.sitl_harness import ROOT, Pair, run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -17,24 +24,38 @@ def fly(tmp_path, mission, *extra, timeout=180):
     return r, m, out
 
 
-def test_spiral_timed_spline_tracks_within_5_cm(tmp_path):
+def test_spiral_on_the_ekf_tracks_eq37_and_estimates_within_bands(tmp_path):
     r, m, out = fly(tmp_path, "missions/spiral.yaml")
     assert r.returncode == 0, r.stderr
     assert m["completed"] and m["trajectory"] == "timed-spline"
     assert m["window_s"][1] - m["window_s"][0] > 15.0           # the 20 s spiral after 3 s to settle
     assert m["samples"] > 500
-    assert m["rmse_m"]["norm"] <= 0.05, m["rmse_m"]
+    # the true position against eq. 37 itself: t = 0 is the file's start_at_s (MIS_START_T)
+    t0 = load_mission(ROOT / "missions/spiral.yaml").params["MIS_START_T"]
+    rows = [r for r in csv.DictReader((out / "telemetry.csv").open()) if r.get("x_true_m")]
+    win = [r for r in rows if t0 + 3.0 <= float(r["t_s"]) <= t0 + 20.0]
+    assert len(win) > 500
+    err = np.array([[float(r[f"{a}_true_m"]) - spiral(float(r["t_s"]) - t0).pos_enu_m[i]
+                     for i, a in enumerate("xyz")] for r in win])
+    rmse = np.sqrt(np.mean(err * err, axis=0))
+    assert np.all(rmse < 0.05), rmse                              # measured 20/20/15 mm
+    assert m["rmse_true_m"]["norm"] < 0.08, m["rmse_true_m"]      # measured 32 mm
+    assert m["rmse_m"]["norm"] < 0.045, m["rmse_m"]               # the estimate's: 18 mm
+    e = m["estimation"]                                           # estimate minus the plant's truth
+    assert e["pos_h_m"]["rms"] < 0.075 and e["pos_v_m"]["rms"] < 0.06     # 25 / 19 mm
+    assert e["vel_m_s"]["rms"] < 0.04                             # 0.013 m/s
+    assert e["roll_pitch_deg"]["rms"] < 0.15 and e["yaw_deg"]["rms"] < 0.3  # 0.04 / 0.10 deg
     for name in ("flight.tlog", "telemetry.csv"):
         assert (out / name).stat().st_size > 10000
 
 
-def test_step_timed_step_holds_each_level_within_5_cm(tmp_path):
+def test_step_timed_step_holds_each_level_within_bands(tmp_path):
     r, m, _ = fly(tmp_path, "missions/step.yaml")
     assert r.returncode == 0, r.stderr
     levels = m["levels"]
     assert [lv["target_m"] for lv in levels] == [[1.2, 1.2, 1.2], [0.2, 0.2, 0.2], [3.7, 3.7, 3.7]]
-    for lv in levels:
-        assert lv["max_err_m"] < 0.05, lv
+    for lv, band in zip(levels, (0.07, 0.09, 0.09)):           # true: measured 26 / 37 / 33 mm
+        assert lv["max_err_true_m"] < band, lv
     assert m["disarmed"]                                       # the mission ends with a landing
 
 
@@ -55,7 +76,7 @@ def test_a_bad_mission_file_exits_2_with_one_line(tmp_path):
 
 
 def test_a_failing_mission_exits_1_saying_why(tmp_path):
-    p = Pair(plant_args=["--gps-warmup", "100000"])
+    p = Pair(plant_args=["--gps-warmup", "100000"], ready=False)
     try:
         r = run_cli("-m", "groundstation.fly", "missions/hover.yaml", "--connect",
                     f"udpin:127.0.0.1:{p.cfg.api_port}", "--ready-timeout", "3", "--quiet", "--no-plots",
@@ -66,11 +87,11 @@ def test_a_failing_mission_exits_1_saying_why(tmp_path):
     assert "mission failed: the vehicle did not report ready to arm within 3 s" in r.stderr
 
 
-def test_autostart_flights_are_identical_run_to_run():
-    def flight():
-        p = Pair(autostart="missions/hover.yaml", disturbance="gusts", seed=7)
+def test_autostart_flights_on_noisy_sensors_are_identical_run_to_run_and_the_seed_changes_them():
+    def flight(seed, speed="max"):
+        p = Pair(autostart="missions/hover.yaml", disturbance="gusts", seed=seed, speed=speed, ready=False)
         try:
-            p.gcs.wait_text("Disarmed after landing", timeout=60)
+            p.gcs.wait_text("Disarmed after landing", timeout=90)
             with p.gcs.lock:
                 ms = p.gcs._since(0)
             return {(m.get_type(), m.time_boot_ms): m.to_dict() for m in ms
@@ -78,9 +99,11 @@ def test_autostart_flights_are_identical_run_to_run():
         finally:
             p.close()
 
-    a, b = flight(), flight()
+    a, b, c = flight(7), flight(7, speed="20"), flight(8)
     common = set(a) & set(b)
     assert len(common) > 0.99 * max(len(a), len(b)) and len(common) > 500
-    assert all(a[k] == b[k] for k in common)
+    assert all(a[k] == b[k] for k in common)                   # the same flight, at another speed too
+    other = set(a) & set(c)
+    assert len(other) > 500 and sum(a[k] != c[k] for k in other) > 0.9 * len(other)   # another seed: another flight
     # and it flew: up to 1.5 m and back
     assert min(v["z"] for (t, _), v in a.items() if t == "LOCAL_POSITION_NED") < -1.4

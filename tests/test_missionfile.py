@@ -71,7 +71,7 @@ def test_hover():
 def test_spiral_is_eq37_sampled_every_half_second():
     plan = load_mission(MISSIONS / "spiral.yaml")
     assert (plan.trajectory, plan.mis_traj, plan.has_disturbance) == ("timed-spline", 2, False)
-    assert plan.params == {"MIS_START_T": 0.0}     # timed: no start time given, so none lingers
+    assert plan.params == {"MIS_START_T": 20.0}    # t = 0 of eq. 37 at a known simulated time
     assert len(plan.items) == 43
     takeoff, points, land = plan.items[0], plan.items[1:-1], plan.items[-1]
     assert land.command == NAV_LAND and (land.x, land.y, land.z) == (-0.1397, 0.6751, 0.0)
@@ -107,7 +107,7 @@ def test_spiral_wind_is_the_spiral_in_eq38_wind():
 def test_step_is_eq39_with_the_disturbance_at_mission_time_12s():
     plan = load_mission(MISSIONS / "step.yaml")
     assert (plan.trajectory, plan.mis_traj, plan.has_disturbance) == ("timed-step", 1, True)
-    assert plan.params == {"MIS_START_T": 10.0}              # start_at_s, for the uploading tool
+    assert plan.params == {"MIS_START_T": 25.0}              # start_at_s, for the uploading tool
     takeoff, *steps, land = plan.items
     assert (takeoff.command, takeoff.z, takeoff.param4) == (NAV_TAKEOFF, -1.2, 90.0)   # ENU yaw 0 = heading 90
     assert [(s.x, s.y, s.z, s.param1) for s in steps] == [(1.2, 1.2, -1.2, 5.0), (0.2, 0.2, -0.2, 5.0),
@@ -120,7 +120,7 @@ def test_step_is_eq39_with_the_disturbance_at_mission_time_12s():
     assert (land.command, land.x, land.y, land.z) == (NAV_LAND, 3.7, 3.7, 0.0)
     d = disturbances.in_file(load_file(MISSIONS / "step.yaml"))
     assert isinstance(d, disturbances.StepDisturbance) and d.values[:3] == (2.0, 0.0, 0.0)
-    assert d.t0_s - plan.params["MIS_START_T"] == cases.DISTURBANCE_T_S   # world 22 s = mission 12 s
+    assert d.t0_s - plan.params["MIS_START_T"] == cases.DISTURBANCE_T_S   # world 37 s = mission 12 s
 
 
 def test_square_plan():

@@ -132,13 +132,17 @@ def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
         assert sp.sent.wait(5.0)
         assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED   # freshness is current at once
         fast = _jump_time(g, sp, 6.0)
-        g.wait_sim(4.0)
+        g.wait_sim(2.0)
+        before = [m.y for m in g.collect("LOCAL_POSITION_NED", 2.0)]
         n = g.count
         # Table 2's r: the east channel's pre-filter acceleration bound, 2 -> 0.3 m/s^2
         assert math.isclose(g.param_set("ADRC_X_TDR", 0.3), 0.3, rel_tol=1e-6)
         east = [m.y for m in g._since(n) + g.collect("LOCAL_POSITION_NED", 2.0) if m.get_type() == "LOCAL_POSITION_NED"]
-        # no bump in the channel whose gain changed (measured: under 1 mm)
-        assert max(abs(y - sp.target[1]) for y in east) < 0.005, max(abs(y - sp.target[1]) for y in east)
+        # no bump in the channel whose gain changed: it holds its point no worse than before
+        # (on the EKF the estimate wanders by centimetres either way; a bump from a reset filter
+        # or observer would be the size of the jump, metres)
+        dev = lambda ys: max(abs(y - sp.target[1]) for y in ys)
+        assert dev(east) < 2.0 * dev(before) + 0.005, (dev(before), dev(east))
         slow = _jump_time(g, sp, -6.0)
     finally:
         sp.close()

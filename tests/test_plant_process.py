@@ -157,12 +157,19 @@ class FakeFC:
     def send(self, data: bytes):
         self.sock.sendto(data, self.plant)
 
-    def hello_bytes(self, period_us=PERIOD_US) -> bytes:
-        return (self.pack(mavlink.MAVLink_heartbeat_message(
-                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3))
-                + self.pack(mavlink.MAVLink_command_long_message(
-                    1, 51, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_HIL_SENSOR,
-                    period_us, 0, 0, 0, 0, 0)))
+    def hello_bytes(self, period_us=PERIOD_US, truth=True) -> bytes:
+        """The handshake; with `truth` it also asks for ground truth in every step, as the flight
+        controller's truth estimator does (these tests fly on it)."""
+        out = (self.pack(mavlink.MAVLink_heartbeat_message(
+                   mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3))
+               + self.pack(mavlink.MAVLink_command_long_message(
+                   1, 51, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_HIL_SENSOR,
+                   period_us, 0, 0, 0, 0, 0)))
+        if truth:
+            out += self.pack(mavlink.MAVLink_command_long_message(
+                1, 51, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
+                period_us, 0, 0, 0, 0, 0))
+        return out
 
     def recv(self, timeout=5.0):
         """(raw datagram, decoded messages) of the next datagram from the plant."""
@@ -172,11 +179,15 @@ class FakeFC:
         parser = mavlink.MAVLink(None, 1, 1)      # fresh: one datagram, complete frames
         return raw, parser.parse_buffer(raw) or []
 
-    def hello(self, period_us=PERIOD_US):
-        """Send the handshake; return the COMMAND_ACK."""
-        self.send(self.hello_bytes(period_us))
+    def hello(self, period_us=PERIOD_US, truth=True):
+        """Send the handshake; return the COMMAND_ACK of its control period (after the one of the
+        truth request, when the period was accepted)."""
+        self.send(self.hello_bytes(period_us, truth))
         raw, msgs = self.recv()
         assert [m.get_type() for m in msgs] == ["COMMAND_ACK"], msgs
+        if truth and msgs[0].result == mavlink.MAV_RESULT_ACCEPTED:
+            _, more = self.recv()
+            assert [(m.get_type(), m.result) for m in more] == [("COMMAND_ACK", mavlink.MAV_RESULT_ACCEPTED)]
         return msgs[0]
 
     def step(self, timeout=5.0) -> Step:
@@ -240,6 +251,31 @@ def altitude_hold(target_up_m):
 
 
 # -- handshake --------------------------------------------------------------------------------
+def test_without_a_truth_request_a_step_carries_only_the_sensors(start_plant, fc_factory):
+    """A flight controller on its EKF gets HIL_SENSOR every step and HIL_GPS at the GPS rate;
+    the plant's ground truth goes to observers only (--truth-out)."""
+    observer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    observer.bind(("127.0.0.1", 0))
+    observer.settimeout(5.0)
+    try:
+        plant = start_plant("--speed", "max", "--no-noise", "--truth-out",
+                            f"udpout:127.0.0.1:{observer.getsockname()[1]}", "--truth-hz", "100")
+        fc = fc_factory(plant)
+        assert fc.hello(truth=False).result == mavlink.MAV_RESULT_ACCEPTED
+        steps = fly(fc, 60)
+        assert all(s.types in (["HIL_SENSOR"], ["HIL_GPS", "HIL_SENSOR"]) for s in steps), [s.types for s in steps]
+        parser = mavlink.MAVLink(None, 1, 1)
+        seen = []
+        while len(seen) < 10:
+            raw, addr = observer.recvfrom(65536)
+            seen += [(m.get_type(), m.get_srcComponent(), getattr(m, "time_usec", None)) for m in parser.parse_buffer(raw) or []]
+        hsq = [m for m in seen if m[0] == "HIL_STATE_QUATERNION"]
+        assert hsq and all(c == 51 for _, c, _ in seen)
+        assert [t for _, _, t in hsq[:3]] == [0, 10_000, 20_000]          # 100 Hz of simulated time
+    finally:
+        observer.close()
+
+
 def test_handshake_is_acked_and_step_zero_follows(start_plant, fc_factory):
     plant, fc = connect(start_plant, fc_factory, "--speed", "max", "--no-noise")
     step = fc.step()
@@ -270,7 +306,7 @@ def test_handshake_denied_for_a_bad_period_and_the_plant_keeps_waiting(start_pla
     plant.wait_line(r"^sitl: refused the flight controller at 127\.0\.0\.1:\d+: control period")
     # still waiting: a good handshake (here from another socket) is accepted and steps start
     other = fc_factory(plant)
-    assert other.hello(PERIOD_US).result == mavlink.MAV_RESULT_ACCEPTED
+    assert other.hello(PERIOD_US).result == mavlink.MAV_RESULT_ACCEPTED     # (its truth request too)
     assert other.step().time_usec == 0
 
 
@@ -408,7 +444,7 @@ def garbage(fc: FakeFC, t_usec: int):
         "mavlink 1 frame": mavlink.MAVLink_param_request_list_message(1, 51).pack(v1, force_mavlink1=True),
         "unknown message id": bytes([0xFD, 1, 0, 0, 0, 1, 1, 0x39, 0x30, 0x00, 7, 0x12, 0x34]),
         "hello with nan period": nan_hello,
-        "hello with another period": fc.hello_bytes(4000),
+        "hello with another period": fc.hello_bytes(4000, truth=False),
         "time far in the future": fc.actuator_bytes(2 ** 64 - 1, (0.5,) * 4),
     }
 
@@ -464,7 +500,7 @@ def test_bad_input_never_crashes_the_plant_or_breaks_the_lockstep(start_plant, f
 def test_the_decoder_never_raises_on_mutated_datagrams():
     """In process, many more cases than the process tests send: random mutations of good
     datagrams give only typed values, and a good datagram afterwards still decodes."""
-    from sitl.simlink import Actuators, Decoder, Heartbeat, Hello, Rejected
+    from sitl.simlink import Actuators, Decoder, Heartbeat, Hello, InjectFailure, Rejected, TruthRequest
     dec = Decoder()
     fc = FakeFC(("127.0.0.1", 9))
     try:
@@ -483,7 +519,7 @@ def test_the_decoder_never_raises_on_mutated_datagrams():
             else:
                 data += bytes(rng.randrange(256) for _ in range(rng.randrange(1, 30)))
         out = dec.decode(bytes(data))
-        assert out and all(type(v) in (Actuators, Hello, Heartbeat, Rejected) for v in out)
+        assert out and all(type(v) in (Actuators, Hello, Heartbeat, Rejected, TruthRequest, InjectFailure) for v in out)
         assert all(0.0 <= c <= 1.0 for v in out if type(v) is Actuators for c in v.controls)
     assert dec.decode(seeds[0]) == [Actuators(2000, (0.5,) * 4, True, True)]
 
@@ -493,7 +529,7 @@ def test_the_first_hello_wins_and_strangers_cannot_take_over(start_plant, fc_fac
     intruder = fc_factory(plant)
     intruder.send(intruder.hello_bytes())
     step = fc.step()
-    fc.send(fc.hello_bytes())                                     # a repeated hello: re-ACKed
+    fc.send(fc.hello_bytes(truth=False))                          # a repeated hello: re-ACKed
     raw, msgs = fc.recv()
     assert [m.get_type() for m in msgs] == ["COMMAND_ACK"] and msgs[0].result == 0
     fc.answer(step.time_usec)

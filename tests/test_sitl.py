@@ -68,7 +68,7 @@ def test_message_interval_and_request(pair):
     g.wait_sim(0.5)
     assert len(g.collect("ATTITUDE", 2.0)) == 0
     assert g.command(511, 9999, 1e5) == M.MAV_RESULT_UNSUPPORTED
-    assert g.request(M.MAVLINK_MSG_ID_HOME_POSITION).altitude == 488000
+    assert abs(g.request(M.MAVLINK_MSG_ID_HOME_POSITION).altitude - 488000) < 300   # the EKF's home, mm
     g.mav.request_data_stream_send(1, 1, 0, 10, 1)              # legacy: tolerated
     assert g.command(31000) == M.MAV_RESULT_UNSUPPORTED         # unknown command
 
@@ -101,7 +101,7 @@ def test_land_and_auto_disarm(pair):
     takeoff_and_wait(g)
     assert g.land() == M.MAV_RESULT_ACCEPTED
     g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=60)
-    assert abs(g.position_ned()[2]) < 0.05
+    assert pair.true_ned()[2] == 0.0                              # the plant: on the ground
     assert g.latest["EXTENDED_SYS_STATE"].landed_state == M.MAV_LANDED_STATE_ON_GROUND
     assert "Landing detected" in g.statustexts
 
@@ -121,12 +121,12 @@ def test_rtl_from_a_displaced_position(pair):
     assert g.rtl() == M.MAV_RESULT_ACCEPTED
     g.wait_for(lambda m: m.custom_mode == (4 << 16) | (5 << 24), "HEARTBEAT", timeout=5)   # Return
     g.wait_for(lambda m: not (m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED), "HEARTBEAT", timeout=120)
-    x, y, z = g.position_ned()
-    assert math.hypot(x, y) < 0.3 and abs(z) < 0.05
+    x, y, z = pair.true_ned()                                     # the plant's truth
+    assert math.hypot(x, y) < 0.3 and z == 0.0
 
 
 def test_arm_while_not_ready_is_denied_with_a_reason(pair_factory):
-    p = pair_factory(plant_args=["--gps-warmup", "100000"])
+    p = pair_factory(plant_args=["--gps-warmup", "100000"], ready=False)
     g = p.gcs
     g.wait_sim(1.0)
     assert g.arm() == M.MAV_RESULT_DENIED

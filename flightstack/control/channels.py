@@ -42,7 +42,7 @@ _INF = math.inf
 
 
 class ChannelSnapshot(NamedTuple):
-    disturbance: float        # the LESO's total-disturbance estimate z3 (PID: its integral action)
+    disturbance: float        # the LESO's total-disturbance estimate z3 (PID: what its integral cancels)
     kp: float                 # the PD gains in force (adapted, for SMC&A-LADRC)
     kd: float
     surface: float            # the sliding variable S (0 for channels without one)
@@ -194,4 +194,4 @@ class PidChannel:
         return u
 
     def snapshot(self) -> ChannelSnapshot:
-        return ChannelSnapshot(self.ki * self.integ, self.kp, self.kd, 0.0)
+        return ChannelSnapshot(-self.ki * self.integ, self.kp, self.kd, 0.0)

@@ -176,6 +176,13 @@ class CommandHandler:
             return Reply(Result.DENIED, "Message interval: param1 (id) and param2 (us) are required")
         return self.gcs.set_interval(link, int(c.params[0]), c.params[1])
 
+    def cmd_420(self, c, link, addr):          # MAV_CMD_INJECT_FAILURE
+        p = c.params
+        if not (given(p[0]) and given(p[1])):
+            return Reply(Result.DENIED, "Inject failure: param1 (unit) and param2 (type) are required")
+        instance = int(p[2]) if given(p[2]) and 0 <= p[2] <= 255 else 0
+        return self.core.inject_failure(int(p[0]), int(p[1]), instance)
+
     def cmd_245(self, c, link, addr):          # MAV_CMD_PREFLIGHT_STORAGE
         if not given(c.params[0]):
             return Reply(Result.DENIED, "Preflight storage: param1 is required")

@@ -294,8 +294,9 @@ class GcsServer:
             0, m.get_srcSystem(), m.get_srcComponent(), list(nak)))
 
     # -- periodic work -------------------------------------------------------------------
-    def on_tick(self, now: float) -> None:
-        """Streams due at this simulated time, operator events, parameter lists."""
+    def on_tick(self, now: float, events=()) -> None:
+        """Streams due at this simulated time, the core's events for the GCS (operator messages,
+        mission progress), parameter lists."""
         self.now = now
         t = self.core.time_us * 1e-6
         tel = self.telemetry
@@ -330,7 +331,7 @@ class GcsServer:
             if hp is not None:
                 self._home_sent_version = self.core.commander.home_version
                 self.broadcast(hp)
-        for ev in self.core.take_events():
+        for ev in events:
             if type(ev) is Event:
                 self.say(ev.text, ev.severity)
             else:

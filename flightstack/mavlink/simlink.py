@@ -5,9 +5,10 @@ path does not take is parsed by the pymavlink endpoint of `self.codec`.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
-from flightstack.inputs import GpsFix, TruthSample
+from flightstack.inputs import GpsFix, ImuSample, TruthSample
 from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
 from quadcommon.fastmav import FastDecoder, FastEncoder, Frame, Truncated, frame_of
 
@@ -23,11 +24,14 @@ CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 PLANT_SYSTEM, PLANT_COMPONENT = 1, 51
+U16_UNKNOWN = 65535
 
 
 class SensorTick(NamedTuple):
-    """A HIL_SENSOR arrived: simulated time advanced to time_us (the tick trigger)."""
+    """A HIL_SENSOR arrived: simulated time advanced to time_us (the tick trigger), with the
+    IMU, magnetometer and barometer sample it carries."""
     time_us: int
+    imu: ImuSample
 
 
 class SimAck(NamedTuple):
@@ -42,16 +46,27 @@ class SimLinkCodec:
         self._in = FastDecoder((HIL_SENSOR_ID, HIL_GPS_ID, HSQ_ID, LPN_ID, COMMAND_ACK_ID), self.codec.mav)
         self._zeros12 = (0.0,) * 12
 
-    def hello(self, period_us: int) -> bytes:
-        """HEARTBEAT + SET_MESSAGE_INTERVAL(HIL_SENSOR, period): starts the plant's lockstep."""
+    def hello(self, period_us: int, truth: bool = False) -> bytes:
+        """HEARTBEAT + SET_MESSAGE_INTERVAL(HIL_SENSOR, period): starts the plant's lockstep;
+        with `truth`, SET_MESSAGE_INTERVAL(HIL_STATE_QUATERNION, period) too: ground truth in
+        every step, for the `truth` estimator."""
         encode = self._out.encode
         # type, autopilot, base_mode, custom_mode, system_status, mavlink_version
         hb = encode(HEARTBEAT_ID, (mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, CUSTOM, 0,
                                    mavlink.MAV_STATE_STANDBY, 3))
+        out = hb + self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, HIL_SENSOR_ID, float(period_us))
+        if truth:
+            out += self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, HSQ_ID, float(period_us))
+        return out
+
+    def _command(self, command: int, *params: float) -> bytes:
+        p = (list(params) + [0.0] * 7)[:7]
         # target_system, target_component, command, confirmation, param1..param7
-        cmd = encode(COMMAND_LONG_ID, (PLANT_SYSTEM, PLANT_COMPONENT, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                       HIL_SENSOR_ID, float(period_us), 0, 0, 0, 0, 0))
-        return hb + cmd
+        return self._out.encode(COMMAND_LONG_ID, (PLANT_SYSTEM, PLANT_COMPONENT, command, 0, *p))
+
+    def inject_failure(self, unit: int, kind: int, instance: int) -> bytes:
+        """MAV_CMD_INJECT_FAILURE for the plant, which applies it to its sensors or motors."""
+        return self._command(mavlink.MAV_CMD_INJECT_FAILURE, float(unit), float(kind), float(instance))
 
     def actuators(self, time_us: int, controls, armed: bool) -> bytes:
         # time_usec, controls[16], mode, flags
@@ -73,7 +88,9 @@ class SimLinkCodec:
                 item = frame_of(item)   # pymavlink's: signed, or MAVLink 1, or another message
             msg_id, m = item.msg_id, item.fields
             if msg_id == HIL_SENSOR_ID:
-                out.append(SensorTick(m.time_usec))
+                out.append(SensorTick(m.time_usec, ImuSample(
+                    m.time_usec, (m.xacc, m.yacc, m.zacc), (m.xgyro, m.ygyro, m.zgyro), (m.xmag, m.ymag, m.zmag),
+                    m.abs_pressure, m.pressure_alt, m.temperature, m.fields_updated)))
             elif msg_id == HSQ_ID:
                 quat = m
             elif msg_id == LPN_ID:
@@ -81,8 +98,11 @@ class SimLinkCodec:
                     out.append(_truth(quat, m))
             elif msg_id == HIL_GPS_ID:
                 vel = (m.vn * 0.01, m.ve * 0.01, m.vd * 0.01)
+                # eph/epv 65535: unknown
+                eph = math.nan if m.eph == U16_UNKNOWN else m.eph * 0.01
+                epv = math.nan if m.epv == U16_UNKNOWN else m.epv * 0.01
                 out.append(GpsFix(m.time_usec, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
-                                  vel, m.eph * 0.01, m.epv * 0.01, m.satellites_visible))
+                                  vel, eph, epv, m.satellites_visible))
             elif msg_id == COMMAND_ACK_ID:
                 out.append(SimAck(m.command, m.result))
         return out

@@ -44,6 +44,11 @@ STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAU
 ID_TO_STREAM = {v: k for k, v in STREAM_IDS.items()}
 
 
+def _cm_or_unknown(m: float) -> int:
+    """A uint16 in cm; 65535 (UINT16_MAX) means unknown."""
+    return 65535 if not math.isfinite(m) else min(65534, max(0, int(round(m * 100))))
+
+
 def _cdeg(yaw_ned: float) -> int:
     d = math.degrees(yaw_ned) % 360.0
     return int(round(d * 100.0)) % 36000
@@ -146,7 +151,7 @@ class Telemetry:
         cog = _cdeg(math.atan2(ve, vn)) if math.hypot(vn, ve) > 0.2 else 65535
         return [mavlink.MAVLink_gps_raw_int_message(
             g.time_us, g.fix_type, int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
-            int(round(g.alt_amsl_m * 1000)), int(round(g.eph_m * 100)), int(round(g.epv_m * 100)),
+            int(round(g.alt_amsl_m * 1000)), _cm_or_unknown(g.eph_m), _cm_or_unknown(g.epv_m),
             int(round(math.hypot(vn, ve) * 100)), cog, g.satellites)]
 
     def _vfr_hud(self):
