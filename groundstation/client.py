@@ -55,6 +55,7 @@ class Gcs:
         self.count = 0                                # messages ever received
         self.latest: dict = {}
         self.statustexts: list[str] = []
+        self.param_types: dict[str, int] = {}           # name -> MAV_PARAM_TYPE, as the vehicle says
         self._chunks: dict[int, dict[int, str]] = {}
         self.time_boot_ms = 0
         self.heartbeats_sent = 0
@@ -93,6 +94,8 @@ class Gcs:
                 self.latest[t] = m
                 if t == "STATUSTEXT":
                     self._statustext(m)
+                elif t == "PARAM_VALUE":
+                    self.param_types[m.param_id] = m.param_type
                 self.lock.notify_all()
 
     def _statustext(self, m) -> None:
@@ -316,14 +319,51 @@ class Gcs:
         m = self.latest.get("LOCAL_POSITION_NED")
         return None if m is None else (m.x, m.y, m.z)
 
-    def param_set(self, name: str, value: float, timeout: float = 5.0):
+    def param_type(self, name: str, timeout: float = 5.0) -> int:
+        """The parameter's MAV_PARAM_TYPE, from the PARAM_VALUEs seen (read once if none was)."""
+        t = self.param_types.get(name)
+        if t is None:
+            self.param_get(name, timeout)
+            t = self.param_types[name]
+        return t
+
+    def param_set(self, name: str, value: float, timeout: float = 5.0, ptype: int | None = None):
+        """Set a parameter with its own type (INT32 byte-wise, as PX4 expects; `ptype` forces
+        another); returns the value the vehicle answers with."""
+        ptype = self.param_type(name, timeout) if ptype is None else ptype
         with self.lock:
             n = self.count
-        self.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-        return self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout).param_value
+        self.mav.param_set_send(1, 1, name.encode(), encode_param(value, ptype), ptype)
+        return param_value(self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout))
 
     def param_get(self, name: str, timeout: float = 5.0):
         with self.lock:
             n = self.count
         self.mav.param_request_read_send(1, 1, name.encode(), -1)
-        return self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout).param_value
+        return param_value(self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout))
+
+
+_INT_TYPES = {mavlink.MAV_PARAM_TYPE_INT32: "<i", mavlink.MAV_PARAM_TYPE_UINT32: "<I",
+              mavlink.MAV_PARAM_TYPE_INT16: "<h", mavlink.MAV_PARAM_TYPE_UINT16: "<H",
+              mavlink.MAV_PARAM_TYPE_INT8: "<b", mavlink.MAV_PARAM_TYPE_UINT8: "<B"}
+
+
+def param_value(m) -> float:
+    """A PARAM_VALUE's value: integer types are encoded byte-wise (PX4's way): the int's
+    bytes are the float's."""
+    fmt = _INT_TYPES.get(m.param_type)
+    if fmt is None:
+        return m.param_value
+    raw = struct.pack("<f", m.param_value)
+    return struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0]
+
+
+def encode_param(value: float, ptype: int) -> float:
+    """The param_value field of a PARAM_SET: byte-wise for integer types."""
+    fmt = _INT_TYPES.get(ptype)
+    if fmt is None:
+        return float(value)
+    if value != int(value):
+        raise ValueError(f"{value} is not a whole number: it cannot be sent as an integer parameter")
+    raw = struct.pack(fmt, int(value)).ljust(4, b"\0")
+    return struct.unpack("<f", raw)[0]

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from groundstation.client import Gcs
+from groundstation.client import Gcs, param_value
 from pymavlink.dialects.v20 import common as mavlink
 from tests.test_sitl import takeoff_and_wait
 
@@ -38,7 +38,16 @@ def test_list_is_complete_and_consistent(pair):
     assert sorted(got) == list(range(count))
     names = [got[i].param_id for i in range(count)]
     assert len(set(names)) == count and all(len(n) <= 16 for n in names)
-    assert all(m.param_type == M.MAV_PARAM_TYPE_REAL32 for m in got.values())
+    # PX4's types: integers and enums INT32 (byte-wise), everything else REAL32
+    types = {m.param_id: m.param_type for m in got.values()}
+    assert set(types.values()) == {M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32}
+    for name in ("MIS_TRAJ", "NAV_DLL_ACT", "COM_OBL_RC_ACT", "MC_CASCADE", "BAT_N_CELLS", "COM_LOW_BAT_ACT"):
+        assert types[name] == M.MAV_PARAM_TYPE_INT32, name
+    for name in ("MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "ADRC_X_KP", "COM_OF_LOSS_T"):
+        assert types[name] == M.MAV_PARAM_TYPE_REAL32, name
+    by_name = {m.param_id: m for m in got.values()}
+    assert param_value(by_name["NAV_DLL_ACT"]) == 1 and param_value(by_name["BAT_N_CELLS"]) == 4
+    assert by_name["BAT_N_CELLS"].param_value < 1e-40          # byte-wise: 4 is a denormal float
     for need in ("MIS_TRAJ", "MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "MPC_XY_CRUISE", "NAV_DLL_ACT", "COM_OF_LOSS_T",
                  "ADRC_X_KP", "ADRC_X_W0", "ADRC_ROLL_RMAX", "SMC_Z_LAM", "ADAPT_GAMMA", "PID_YAW_D", "MC_CASCADE"):
         assert need in names, need
@@ -56,12 +65,24 @@ def test_set_read_back_and_refusals(pair):
     n = g.count
     g.mav.param_request_read_send(1, 1, b"", idx)
     assert g._wait_after(n, lambda m: m.param_index == idx, "PARAM_VALUE", 5).param_value == 3.5
-    # out of range, NaN, not a whole number: answered with the old value, and told why
+    # out of range, NaN, the wrong type: answered with the old value, and told why
     assert g.param_set("MPC_XY_CRUISE", 500.0) == 3.5
     assert g.param_set("MPC_XY_CRUISE", float("nan")) == 3.5
-    assert g.param_set("MIS_TRAJ", 1.5) == 0.0
-    g.wait_text("MIS_TRAJ", "whole number")
     g.wait_text("PARAM_SET refused", "MPC_XY_CRUISE")
+    # an integer parameter set as a float (MAVSDK's set_param_float on NAV_DLL_ACT) is refused:
+    # the answer is the value in force, with its own type
+    n = g.count
+    g.mav.param_set_send(1, 1, b"NAV_DLL_ACT", 2.0, M.MAV_PARAM_TYPE_REAL32)
+    pv = g._wait_after(n, lambda m: m.param_id == "NAV_DLL_ACT", "PARAM_VALUE", 5)
+    assert pv.param_type == M.MAV_PARAM_TYPE_INT32 and param_value(pv) == 1
+    g.wait_text("NAV_DLL_ACT is INT32, not REAL32")
+    assert g.param_set("MPC_XY_CRUISE", 4, ptype=M.MAV_PARAM_TYPE_INT32) == 3.5     # and the other way
+    g.wait_text("MPC_XY_CRUISE is REAL32, not INT32")
+    # with the right type: set, read back, and range-checked as integers
+    assert g.param_set("NAV_DLL_ACT", 2) == 2 and g.param_get("NAV_DLL_ACT") == 2
+    assert g.param_set("NAV_DLL_ACT", 9) == 2
+    g.wait_text("NAV_DLL_ACT: must be", "got 9")
+    assert g.param_set("MIS_TRAJ", -1) == 0
     # an unknown name: no PARAM_VALUE (there is none to give), a STATUSTEXT instead
     n = g.count
     g.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
@@ -74,11 +95,15 @@ def test_values_persist_across_restart(pair_factory, tmp_path):
     path = tmp_path / "params.yaml"
     p = pair_factory(fc_args=["--params", str(path)])
     assert p.gcs.param_set("MIS_TAKEOFF_ALT", 4.25) == 4.25
-    assert "MIS_TAKEOFF_ALT: 4.25" in path.read_text()
+    assert p.gcs.param_set("NAV_DLL_ACT", 3) == 3
+    text = path.read_text()
+    assert "MIS_TAKEOFF_ALT: 4.25" in text
+    assert "NAV_DLL_ACT: 3 " in text                     # an integer stays an integer in the file
     assert p.gcs.command(245, 1) == M.MAV_RESULT_ACCEPTED          # PREFLIGHT_STORAGE: write
     p.close()
     q = pair_factory(fc_args=["--params", str(path)])
     assert q.gcs.param_get("MIS_TAKEOFF_ALT") == 4.25
+    assert q.gcs.param_get("NAV_DLL_ACT") == 3 and q.gcs.param_types["NAV_DLL_ACT"] == M.MAV_PARAM_TYPE_INT32
     assert q.gcs.command(245, 2) == M.MAV_RESULT_ACCEPTED          # defaults
     assert q.gcs.param_get("MIS_TAKEOFF_ALT") == 2.5
     assert "MIS_TAKEOFF_ALT" not in path.read_text()

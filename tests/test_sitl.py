@@ -33,10 +33,11 @@ def test_connect_and_handshake(pair):
     assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert hb.custom_mode == (4 << 16) | (3 << 24)           # AUTO.LOITER: Hold
     av = g.request(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-    need = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    need = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
             | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
             | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
     assert av.capabilities & need == need and av.flight_sw_version != 0 and av.uid != 0
+    assert not av.capabilities & (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
     assert g.command(520, 1) == M.MAV_RESULT_ACCEPTED
     # PROTOCOL_VERSION is not in pymavlink 2.4.50's dialects: refused at once, never left hanging
     assert g.command(519) == M.MAV_RESULT_UNSUPPORTED

@@ -10,6 +10,7 @@ from flightstack.core import FlightCore
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
 from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
+from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
 from flightstack.mavlink.mission import MissionProtocol, event_message
 from flightstack.mavlink.paramproto import ParamProtocol
@@ -78,10 +79,15 @@ class GcsServer:
         line for the operator's console."""
         self.core = core
         self.codec = Codec()
+        # Frames are encoded once, unsigned and with seq 0; each link stamps (and signs) them
+        # per destination (framing.py).
+        self._encoder = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=AUTOPILOT_COMPONENT)
+        signer = None
         if signing_key is not None:
             self.codec.set_signing(signing_key)
+            signer = Signer(signing_key, self.codec.mav.signing.timestamp)
         self.telemetry = Telemetry(core)
-        self.links = [Link.open(u, DEFAULT_RATES) for u in urls]
+        self.links = [Link.open(u, DEFAULT_RATES, signer) for u in urls]
         self.params = ParamProtocol(core.params)
         self.commands = cmds.CommandHandler(self)
         self.mission = MissionProtocol(core, self)
@@ -96,7 +102,7 @@ class GcsServer:
 
     # -- sending -------------------------------------------------------------------------
     def encode(self, msg) -> bytes:
-        return self.codec.encode(msg)
+        return msg.pack(self._encoder)
 
     def broadcast(self, msg) -> None:
         data = self.encode(msg)
@@ -203,7 +209,7 @@ class GcsServer:
             self.reply(link, addr, statustext(int(Severity.WARNING), err)[0])
 
     def on_param_set(self, m, link, addr, now):
-        msg, err = self.params.set(m.param_id, m.param_value)
+        msg, err = self.params.set(m.param_id, m.param_value, m.param_type)
         if not err:
             why = self.storage.save()              # saved before it is acknowledged
             if why:

@@ -11,6 +11,8 @@ import errno
 import socket
 from dataclasses import dataclass, field
 
+from flightstack.mavlink.framing import Signer, restamp
+
 PEER_TIMEOUT_S = 10.0
 MAX_DATAGRAMS_PER_POLL = 256
 
@@ -58,9 +60,11 @@ class Link:
     sent: int = 0
     received: int = 0
     last_heartbeat_sent: float = 0.0
+    signer: Signer | None = None                     # signs what it sends, when signing is on
+    tx_seq: dict = field(default_factory=dict)       # destination -> its next sequence number
 
     @classmethod
-    def open(cls, url: str, default_rates: dict) -> "Link":
+    def open(cls, url: str, default_rates: dict, signer: Signer | None = None) -> "Link":
         kind, host, port = parse_url(url)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -77,13 +81,15 @@ class Link:
             sock.close()
             raise LinkError(f"cannot open {url}: {exc.strerror}") from None
         sock.setblocking(False)
-        return cls(url, sock, dest, rates=dict(default_rates))
+        return cls(url, sock, dest, rates=dict(default_rates), signer=signer)
 
     def targets(self, now: float) -> list[tuple[str, int]]:
         out = [] if self.dest is None else [self.dest]
         for addr, p in list(self.peers.items()):
             if now - p.last_seen > PEER_TIMEOUT_S:
                 del self.peers[addr]
+                if addr != self.dest:
+                    self.tx_seq.pop(addr, None)
             elif addr != self.dest:
                 out.append(addr)
         return out
@@ -93,6 +99,9 @@ class Link:
             self.send_to(addr, data)
 
     def send_to(self, addr, data: bytes) -> None:
+        """Send frames encoded with any sequence number: each destination gets its own
+        consecutive ones (framing.py)."""
+        data, self.tx_seq[addr] = restamp(data, self.tx_seq.get(addr, 0), self.signer)
         try:
             self.sock.sendto(data, addr)
             self.sent += 1

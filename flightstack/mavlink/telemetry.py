@@ -17,7 +17,8 @@ from flightstack.mavlink.mission import mission_current
 FW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, official release type
 UID = 0x5A1C_1ADC_0000_0001
 
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+# As PX4 announces them: byte-wise parameter encoding (INT32 parameters), not PARAM_FLOAT
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
