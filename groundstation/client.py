@@ -336,6 +336,37 @@ class Gcs:
         self.mav.param_set_send(1, 1, name.encode(), encode_param(value, ptype), ptype)
         return param_value(self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout))
 
+    def param_list(self, timeout: float = 10.0, quiet_s: float = 0.5) -> dict:
+        """Every parameter, {name: value}, as MAVProxy fetches them: PARAM_REQUEST_LIST, then
+        the missing indices one by one once the stream goes quiet."""
+        with self.lock:
+            n = self.count
+        self.mav.param_request_list_send(1, 1)
+        got: dict[int, object] = {}
+        count = None
+        deadline = time.monotonic() + timeout
+        last_new = time.monotonic()
+        while count is None or len(got) < count:
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f"parameter list incomplete: {len(got)} of {count}")
+            if count is not None and now - last_new > quiet_s:
+                for i in sorted(set(range(count)) - set(got))[:10]:
+                    self.mav.param_request_read_send(1, 1, b"", i)
+                last_new = now
+            with self.lock:
+                new = self._since(n)
+                n = self.count
+                if not new:
+                    self.lock.wait(0.05)
+            for m in new:
+                if m.get_type() == "PARAM_VALUE" and 0 <= m.param_index < 65535:
+                    count = m.param_count
+                    if m.param_index not in got:
+                        last_new = time.monotonic()
+                    got[m.param_index] = m
+        return {m.param_id: param_value(m) for _, m in sorted(got.items())}
+
     def param_get(self, name: str, timeout: float = 5.0):
         with self.lock:
             n = self.count

@@ -25,7 +25,7 @@ from groundstation.launcher import Sitl, SitlConfig, free_udp_port
 from groundstation.flightlog import samples, write_csv
 from groundstation.flightmetrics import metrics
 from groundstation.flightplots import plots
-from groundstation.missionclient import MissionError, upload
+from groundstation.missionclient import MissionError, download, upload
 
 PROG = "scripts/fly"
 M = mavlink
@@ -81,6 +81,12 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
                            + (f" ({texts})" if texts else "")) from None
     for msg_id, hz in FAST_STREAMS.items():
         gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+    # the whole parameter list, as MAVProxy fetches it on connecting, so that the tlog holds
+    # it for a reviewer (pymavlink's mavparms.py)
+    try:
+        say(f"{len(gcs.param_list())} parameters downloaded", quiet)
+    except TimeoutError as exc:
+        raise FlightFailed(str(exc)) from None
     set_params(gcs, {"MIS_TRAJ": plan.mis_traj, **plan.params}, quiet)
     for attempt in range(3):
         try:
@@ -91,6 +97,14 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
         except MissionError as exc:
             if exc.result is not None or attempt == 2:
                 raise FlightFailed(f"mission upload failed: {exc}") from None
+    # read the mission back: it checks the upload, and puts the items in the tlog
+    # (pymavlink's mavmission.py)
+    try:
+        back = download(gcs)
+    except MissionError as exc:
+        raise FlightFailed(f"mission download failed: {exc}") from None
+    if [it.command for it in back] != [it.command for it in plan.items]:
+        raise FlightFailed(f"the vehicle holds {len(back)} items, not the {len(plan.items)} uploaded")
     with gcs.lock:
         start = gcs.count
     r = gcs.command(M.MAV_CMD_MISSION_START, 0, len(plan.items) - 1)
