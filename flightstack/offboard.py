@@ -64,6 +64,7 @@ class OffboardStore:
         self.wall = -1e9           # wall time of the newest setpoint
         self.count = 0
         self.fresh = False         # set at the process edge from wall time (and by accept)
+        self.refusal: str | None = None   # why the newest offboard message was refused, if it was
 
     @property
     def setpoint(self) -> Setpoint | None:
@@ -75,6 +76,12 @@ class OffboardStore:
         self.wall = wall_now
         self.count += 1
         self.fresh = True
+        self.refusal = None
+
+    def refuse(self, why: str) -> None:
+        """An offboard message was refused (an unsupported message or frame, a bad field):
+        switching to OFFBOARD then says why, not only that no setpoints are fresh."""
+        self.refusal = why
 
     def update_fresh(self, wall_now: float) -> bool:
         self.fresh = self._cur is not None and wall_now - self.wall <= self.params.get("COM_OF_LOSS_T")
@@ -82,7 +89,11 @@ class OffboardStore:
 
     # -- the mode provider ---------------------------------------------------------------
     def available(self) -> str | None:
-        return None if self.fresh else "no fresh offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
+        if self.fresh:
+            return None
+        if self.refusal is not None:
+            return f"no fresh offboard setpoints: {self.refusal}"
+        return "no fresh offboard setpoints (stream SET_POSITION_TARGET_LOCAL_NED first)"
 
     def behaviour(self, t: float, state: VehicleState, home_enu=None, ground_z: float = 0.0) -> "OffboardBehaviour":
         return OffboardBehaviour(self, t, state)

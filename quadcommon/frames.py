@@ -134,3 +134,16 @@ def rates_flu_to_frd(v: Vec3) -> Vec3:
 
 def rates_frd_to_flu(v: Vec3) -> Vec3:
     return frd_to_flu(v)
+
+
+# -- heading-aligned body frames (offboard setpoints in MAV_FRAME_BODY_*) ------------------
+def frd_level_to_ned(v: Vec3, heading_ned: float) -> Vec3:
+    """A vector in the level frame that turns with the vehicle's heading (forward, right,
+    down; MAVLink's BODY_NED and BODY_OFFSET_NED) to local NED; heading in rad from north."""
+    c, s = math.cos(heading_ned), math.sin(heading_ned)
+    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
+
+
+def ned_to_frd_level(v: Vec3, heading_ned: float) -> Vec3:
+    c, s = math.cos(heading_ned), math.sin(heading_ned)
+    return (c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2])

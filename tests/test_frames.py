@@ -77,3 +77,20 @@ def test_geodesy_round_trip_and_scale():
 def test_parse_home_rejects(text):
     with pytest.raises(ValueError):
         parse_home(text)
+
+
+def test_heading_aligned_body_frame_round_trip_and_meaning():
+    rng = random.Random(3)
+    for _ in range(200):
+        v = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-5, 5))
+        h = rng.uniform(-math.pi, math.pi)
+        assert _close(f.ned_to_frd_level(f.frd_level_to_ned(v, h), h), v, 1e-12)
+    # forward when heading east is east; right when heading north is east; down stays down
+    assert _close(f.frd_level_to_ned((1.0, 0.0, 0.5), math.pi / 2), (0.0, 1.0, 0.5))
+    assert _close(f.frd_level_to_ned((0.0, 2.0, 0.0), 0.0), (0.0, 2.0, 0.0))
+    assert _close(f.frd_level_to_ned((0.0, 1.0, 0.0), math.pi / 2), (-1.0, 0.0, 0.0))
+    # it agrees with a yaw-only attitude quaternion rotating FRD into NED
+    for _ in range(20):
+        h = rng.uniform(-math.pi, math.pi)
+        v = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-5, 5))
+        assert _close(f.frd_level_to_ned(v, h), f.quat_rotate(f.euler_to_quat(0.0, 0.0, h), v), 1e-12)

@@ -193,10 +193,81 @@ def test_offboard_needs_fresh_setpoints_tracks_them_and_holds_on_loss(pair):
     assert all(math.dist((m.x, m.y, m.z), held) < 0.1 for m in alts)
 
 
-def test_offboard_rejects_bad_setpoints(pair):
+def test_offboard_rejects_bad_setpoints_and_says_which_message(pair):
     g = pair.gcs
     takeoff_and_wait(g)
-    g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_BODY_NED, 0b110111111000, 1, 1, 1,
+    g.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_GLOBAL, 0b110111111000, 1, 1, 1,
                                              0, 0, 0, 0, 0, 0, 0, 0)
-    g.wait_text("Offboard setpoint rejected")
+    g.wait_text("Offboard setpoint rejected", "frame 0 not supported")
     assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    g.clear_texts()
+    # MAVSDK's set_attitude: refused, and the mode switch says it was this message
+    g.mav.set_attitude_target_send(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.5)
+    assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    g.wait_text("Offboard is currently not available", "SET_ATTITUDE_TARGET is not supported")
+
+
+def _send(g: Gcs, frame: int, mask: int, pos=(0, 0, 0), vel=(0, 0, 0), yaw=0.0):
+    g.mav.set_position_target_local_ned_send(0, 1, 1, frame, mask, *pos, *vel, 0, 0, 0, yaw, 0)
+
+
+def test_offboard_body_and_offset_frames_follow_the_heading(pair):
+    """BODY_NED velocity (MAVSDK's set_velocity_body) is forward/right/down of the heading;
+    BODY_OFFSET_NED and LOCAL_OFFSET_NED positions are relative to the vehicle."""
+    g = pair.gcs
+    takeoff_and_wait(g)
+    here = g.position_ned()
+    pos_yaw = 0b100111111000                     # position and yaw
+    vel_yaw = 0b100111000111                     # velocity and yaw
+    east = math.pi / 2
+    cmd = {"frame": M.MAV_FRAME_LOCAL_NED, "mask": pos_yaw, "pos": here, "vel": (0, 0, 0)}
+    stop = threading.Event()
+
+    def run():                                   # 20 Hz of wall time, as MAVSDK streams
+        while not stop.is_set():
+            c = dict(cmd)
+            if c["frame"] is not None:
+                _send(g, c["frame"], c["mask"], c["pos"], c["vel"], east)
+            time.sleep(0.05)
+
+    def offset(frame, d):
+        """One setpoint in an offset frame; the stream goes on at the target it gave."""
+        cmd["frame"] = None
+        time.sleep(0.06)
+        n = g.count
+        _send(g, frame, pos_yaw, d, yaw=east)
+        t = g._wait_after(n, lambda m: abs(m.x - cmd["pos"][0]) > 0.5 or abs(m.y - cmd["pos"][1]) > 0.5
+                          or abs(m.z - cmd["pos"][2]) > 0.5, "POSITION_TARGET_LOCAL_NED", 5)
+        cmd.update(frame=M.MAV_FRAME_LOCAL_NED, pos=(t.x, t.y, t.z))
+        return t
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        time.sleep(0.1)
+        assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
+        g.wait_for(lambda m: abs(m.yaw - east) < 0.02, "ATTITUDE", timeout=30)
+        g.wait_sim(2.0)
+        # heading east, 1 m/s forward and 0.5 m/s right: east 1 m/s and south 0.5 m/s
+        cmd.update(frame=M.MAV_FRAME_BODY_NED, mask=vel_yaw, vel=(1.0, 0.5, 0.0))
+        g.wait_sim(3.0)
+        v = g.collect("LOCAL_POSITION_NED", 2.0)
+        vn = sum(m.vx for m in v) / len(v)
+        ve = sum(m.vy for m in v) / len(v)
+        assert abs(ve - 1.0) < 0.05 and abs(vn + 0.5) < 0.05, (vn, ve)
+        cmd.update(frame=M.MAV_FRAME_LOCAL_NED, mask=pos_yaw, pos=g.position_ned())
+        g.wait_sim(3.0)
+        # 2 m forward of the vehicle (BODY_OFFSET_NED): 2 m east of it
+        start = g.position_ned()
+        t = offset(M.MAV_FRAME_BODY_OFFSET_NED, (2.0, 0.0, 0.0))
+        assert math.dist((t.x, t.y, t.z), (start[0], start[1] + 2.0, start[2])) < 0.1, (t, start)
+        g.wait_for(lambda m: math.dist((m.x, m.y, m.z), (t.x, t.y, t.z)) < 0.05, "LOCAL_POSITION_NED", 30)
+        # 1 m up and 1 m north of it (LOCAL_OFFSET_NED)
+        start = g.position_ned()
+        t = offset(M.MAV_FRAME_LOCAL_OFFSET_NED, (1.0, 0.0, -1.0))
+        assert math.dist((t.x, t.y, t.z), (start[0] + 1.0, start[1], start[2] - 1.0)) < 0.1, (t, start)
+        g.wait_for(lambda m: math.dist((m.x, m.y, m.z), (t.x, t.y, t.z)) < 0.05, "LOCAL_POSITION_NED", 30)
+        assert "OFFBOARD" == g.mode
+    finally:
+        stop.set()
+        th.join()

@@ -13,6 +13,7 @@ from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mav
 from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
 from flightstack.mavlink.mission import MissionProtocol, event_message
+from flightstack.mavlink.offboard_msgs import ATTITUDE_TARGET_REFUSAL, setpoint_from_message
 from flightstack.mavlink.paramproto import ParamProtocol
 from flightstack.mavlink.telemetry import (DEFAULT_RATES, ID_TO_STREAM, Telemetry, command_ack,
                                             statustext)
@@ -40,36 +41,6 @@ class NoStorage:
 
     def command(self, op: int) -> Reply:
         return Reply(Result.FAILED, "No parameter file: start the flight controller with --params FILE")
-
-
-def setpoint_from_message(m):
-    """(Setpoint, None) from SET_POSITION_TARGET_LOCAL_NED, or (None, why). Masked fields are
-    ignored; used ones must be finite. NED in, ENU out."""
-    from flightstack.offboard import Setpoint
-    from quadcommon.frames import ned_to_enu, yaw_ned_to_enu
-    mask = m.type_mask
-    fields = {}
-    groups = (("pos", 0x7, (m.x, m.y, m.z)), ("vel", 0x38, (m.vx, m.vy, m.vz)),
-              ("acc", 0x1C0, (m.afx, m.afy, m.afz)))
-    for name, bits, vals in groups:
-        if mask & bits == bits:
-            fields[name] = None
-        elif mask & bits:
-            return None, f"{name}: give all three axes or none (type_mask 0x{mask:x})"
-        elif not all(math.isfinite(v) for v in vals):
-            return None, f"{name} is not finite"
-        else:
-            fields[name] = ned_to_enu(vals)
-    if mask & 0x200:
-        return None, "force setpoints are not supported"
-    yaw = None if mask & 0x400 else m.yaw
-    rate = None if mask & 0x800 else m.yaw_rate
-    if yaw is not None and not math.isfinite(yaw) or rate is not None and not math.isfinite(rate):
-        return None, "yaw is not finite"
-    if fields["pos"] is None and fields["vel"] is None:
-        return None, "a position or a velocity is required"
-    return Setpoint(fields["pos"], fields["vel"], fields["acc"],
-                    None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
 
 
 class GcsServer:
@@ -264,17 +235,21 @@ class GcsServer:
 
     # -- offboard --------------------------------------------------------------------------
     def on_set_position_target_local_ned(self, m, link, addr, now):
-        if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            sp, why = None, f"frame {m.coordinate_frame} not supported (use MAV_FRAME_LOCAL_NED)"
-        else:
-            sp, why = setpoint_from_message(m)
+        sp, why = setpoint_from_message(m, self.core.state)
         if why:
-            self.rejected += 1
-            if self._last_sp_warning < now - 5.0:
-                self._last_sp_warning = now
-                self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
+            self._refuse_setpoint(f"SET_POSITION_TARGET_LOCAL_NED: {why}", now)
             return
         self.core.offboard.accept(sp, now, self.core.t)
+
+    def on_set_attitude_target(self, m, link, addr, now):
+        self._refuse_setpoint(ATTITUDE_TARGET_REFUSAL, now)
+
+    def _refuse_setpoint(self, why: str, now: float) -> None:
+        self.rejected += 1
+        self.core.offboard.refuse(why)
+        if self._last_sp_warning < now - 5.0:
+            self._last_sp_warning = now
+            self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
 
     # -- small services ------------------------------------------------------------------
     def on_ping(self, m, link, addr, now):
