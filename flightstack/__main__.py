@@ -55,6 +55,10 @@ def parse(argv):
                    help="wall seconds without HIL_SENSOR before the sim link counts as lost (default 3)")
     p.add_argument("--autostart", default=None, metavar="MISSION",
                    help="load this mission file (.yaml, .plan, .waypoints) and fly it on its own at t = 1 s")
+    p.add_argument("--log-dir", default=None, metavar="DIR",
+                   help="onboard flight logs (a .tlog per armed flight, served over MAVLink's log "
+                        "protocol; default $XDG_DATA_HOME/smc-ladrc-sitl/log, ~/.local/share/... without it)")
+    p.add_argument("--no-log", action="store_true", help="keep no onboard flight logs")
     p.add_argument("--signing-key", default=None, metavar="HEX",
                    help="MAVLink 2 signing key (64 hex digits): refuse unsigned GCS packets")
     args = p.parse_args(argv)

@@ -22,6 +22,7 @@ from flightstack.commander import WallFacts
 from flightstack.control.gains import load_preset
 from flightstack.core import FlightCore
 from flightstack.estimator import TruthEstimator
+from flightstack.flightlog import FlightLogs, default_folder
 from flightstack.inputs import GpsFix, TruthSample
 from flightstack.mavlink.gcs import GcsServer
 from flightstack.mavlink.links import LinkError
@@ -54,7 +55,9 @@ class FlightController:
             raise ValueError(f"control rate {args.rate_hz:g} Hz must give a whole number of microseconds")
         outs = args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"]
         key = bytes.fromhex(args.signing_key) if args.signing_key else None
-        self.gcs = GcsServer(self.core, outs, key, storage=self.paramfile, log=log)
+        self.flight_logs = None if args.no_log else FlightLogs(args.log_dir or default_folder())
+        self.gcs = GcsServer(self.core, outs, key, storage=self.paramfile, log=log, flight_logs=self.flight_logs,
+                             log_epoch_us=int(time.time() * 1e6))
         self.autostart = None
         if args.autostart:
             from quadcommon.missionfile import load_mission
@@ -118,6 +121,8 @@ class FlightController:
     def run(self) -> int:
         sim = self.sim
         links = ", ".join(f"{l.url} (from port {l.sock.getsockname()[1]})" for l in self.gcs.links)
+        if self.flight_logs is not None:
+            log(f"flight logs in {self.flight_logs.folder}")
         log(f"waiting for the plant on udp {sim.plant_addr[0]}:{sim.plant_addr[1]} "
             f"(sim link from port {sim.local_port}); GCS links: {links}")
         gcs_socks = {link.sock: link for link in self.gcs.links}
@@ -138,7 +143,7 @@ class FlightController:
                 if values is not None:
                     self.on_values(values, time.monotonic())
                     spun = True
-            timeout = 0.0 if spun or self.gcs.params.streams else 0.1
+            timeout = 0.0 if spun or self.gcs.params.streams or self.gcs.logproto.busy else 0.1
             try:
                 ready, _, _ = select.select(socks, [], [], timeout)
             except InterruptedError:
@@ -153,6 +158,8 @@ class FlightController:
                     self.track_arming(now)
             if self.gcs.params.streams:
                 self.gcs.flush_params(now)
+            if self.gcs.logproto.busy:
+                self.gcs.flush_logs(now)
             self.gcs.mission.poll(now)
         return self.exit_code
 

@@ -17,6 +17,7 @@ EDGES = {
     "flightstack/app.py": "the process: select loop, signals, wall-clock link timers",
     "flightstack/simport.py": "the sim link's socket and its loss timer",
     "flightstack/paramfile.py": "the parameter file",
+    "flightstack/flightlog.py": "the onboard flight logs' folder and files",
     "flightstack/mavlink/": "the MAVLink edge: links, codec, GCS protocol",
     "sitl/__main__.py": "command line",
     "sitl/app.py": "the plant process: socket, signals, link timers",

@@ -70,3 +70,14 @@ def restamp(data: bytes, seq: int, signer: Signer | None = None) -> tuple[bytes,
         seq = (seq + 1) & 0xFF
         i = end + 2 + (_SIG_LEN if flags & _SIGNED else 0)
     return bytes(out), seq
+
+
+def split(data: bytes) -> list[bytes]:
+    """The frames of `data` (MAVLink 2), one bytes object each."""
+    out = []
+    i, n = 0, len(data)
+    while i < n:
+        end = i + _HEADER_LEN + data[i + 1] + 2 + (_SIG_LEN if data[i + 2] & _SIGNED else 0)
+        out.append(data[i:end])
+        i = end
+    return out

@@ -12,6 +12,7 @@ from flightstack.mavlink import commands as cmds
 from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
 from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
+from flightstack.mavlink.logproto import LogProtocol, LogRecorder
 from flightstack.mavlink.mission import MissionProtocol, event_message
 from flightstack.mavlink.offboard_msgs import ATTITUDE_TARGET_REFUSAL, setpoint_from_message
 from flightstack.mavlink.paramproto import ParamProtocol
@@ -45,9 +46,10 @@ class NoStorage:
 
 class GcsServer:
     def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None,
-                 storage: "ParamStorage | None" = None, log=None):
+                 storage: "ParamStorage | None" = None, log=None, flight_logs=None, log_epoch_us: int = 0):
         """`storage` does the parameter file's I/O (the process edge's); `log(text)` takes one
-        line for the operator's console."""
+        line for the operator's console; `flight_logs` (flightstack.flightlog.FlightLogs) keeps
+        a log of each armed flight, stamped log_epoch_us + simulated time."""
         self.core = core
         self.codec = Codec()
         # Frames are encoded once, unsigned and with seq 0; each link stamps (and signs) them
@@ -62,6 +64,10 @@ class GcsServer:
         self.params = ParamProtocol(core.params)
         self.commands = cmds.CommandHandler(self)
         self.mission = MissionProtocol(core, self)
+        self.logproto = LogProtocol(flight_logs)
+        self.recorder = None if flight_logs is None else \
+            LogRecorder(flight_logs, lambda: log_epoch_us + core.time_us)
+        self.sinks = self.links + ([self.recorder] if self.recorder else [])   # what streams go to
         self.storage = storage or NoStorage()
         self.log = log
         self._home_sent_version = -1
@@ -77,7 +83,7 @@ class GcsServer:
 
     def broadcast(self, msg) -> None:
         data = self.encode(msg)
-        for link in self.links:
+        for link in self.sinks:
             link.send(data, self.now)
 
     def reply(self, link: Link, addr, msg) -> None:
@@ -251,6 +257,36 @@ class GcsServer:
             self._last_sp_warning = now
             self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
 
+    # -- onboard logs (logproto.py) --------------------------------------------------------
+    def on_log_request_list(self, m, link, addr, now):
+        self.logproto.request_list(link, addr, m.start, m.end)
+
+    def on_log_request_data(self, m, link, addr, now):
+        self.logproto.request_data(link, addr, m.id, m.ofs, m.count)
+
+    def on_log_request_end(self, m, link, addr, now):
+        self.logproto.request_end(link)
+
+    def on_log_erase(self, m, link, addr, now):
+        self.logproto.erase()
+
+    def flush_logs(self, now: float) -> None:
+        for link, addr, msgs in self.logproto.pending(now):
+            for x in msgs:
+                link.send_to(addr, self.encode(x))
+
+    def _record(self, armed: bool) -> None:
+        """The onboard log runs from arming to disarming."""
+        rec = self.recorder
+        if rec is None or armed == rec.recording:
+            return
+        if armed:
+            rec.start()
+            if self.log is not None:
+                self.log(f"logging the flight to {rec.logs.entries()[-1].path}")
+        else:
+            rec.stop()
+
     # -- small services ------------------------------------------------------------------
     def on_ping(self, m, link, addr, now):
         if m.target_system == 0:
@@ -280,8 +316,11 @@ class GcsServer:
         self.now = now
         t = self.core.time_us * 1e-6
         tel = self.telemetry
+        armed = self.core.commander.armed
+        if armed:
+            self._record(True)
         encoded: dict[str, bytes] = {}      # each stream encoded once per tick, for all links
-        for link in self.links:
+        for link in self.sinks:
             if t < link.next_any:
                 continue
             rates, due = link.rates, link.next_due
@@ -316,7 +355,11 @@ class GcsServer:
                 self.say(ev.text, ev.severity)
             else:
                 self.broadcast(event_message(self.core, ev))
+        if not armed:
+            self._record(False)             # after the tick's events: "Disarmed" is in the log
         self.flush_params(now)
+        if self.logproto.busy:
+            self.flush_logs(now)
 
     def flush_params(self, now: float) -> None:
         for link, msgs in self.params.pending():
@@ -339,5 +382,7 @@ class GcsServer:
         return now - self.last_gcs_heartbeat > self.core.params.get("COM_DL_LOSS_T")
 
     def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.stop()
         for link in self.links:
             link.close()
