@@ -307,7 +307,10 @@ class Sdk:
 
     async def connect(self, api_port: int):
         from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.log_files import LogFilesAsync
         from mavsdk.asyncio.plugins.mission import MissionAsync
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
         await self.ms.add_any_connection(f"udpin://127.0.0.1:{api_port}")
@@ -318,6 +321,9 @@ class Sdk:
         self.action = ActionAsync(system)
         self.mission = MissionAsync(system)
         self.mission_raw = MissionRawAsync(system)
+        self.offboard = OffboardAsync(system)
+        self.param = ParamAsync(system)
+        self.log_files = LogFilesAsync(system)
         self.track: list = []
         self.background(record(self.telemetry.subscribe_position(), self.track,
                                lambda p: (p.latitude_deg, p.longitude_deg, p.relative_altitude_m)))
@@ -393,9 +399,11 @@ def test_mavsdk_mission_plugin_flies_uploaded_waypoints(tmp_path):
     north, east = 10.0 / 111195.0, 10.0 / (111195.0 * math.cos(math.radians(HOME[0])))
     points = [(HOME[0] + north, HOME[1]), (HOME[0] + north, HOME[1] + east), (HOME[0], HOME[1] + east)]
     seen_progress = []
+    landed = []
 
     async def flow(sdk: Sdk):
         _, home, FlightMode = await sdk.ready_to_fly()
+        sdk.background(record(sdk.telemetry.subscribe_landed_state(), landed, lambda s: s.name))
         items = [MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=5.0, speed_m_s=4.0,
                              is_fly_through=False, acceptance_radius_m=1.0) for lat, lon in points]
         await sdk.mission.set_return_to_launch_after_mission(False)
@@ -430,9 +438,17 @@ def test_mavsdk_mission_plugin_flies_uploaded_waypoints(tmp_path):
         with sitl_pair(tmp_path, gcs_port, api_port):
             gcs.wait_heartbeat(10.0)
             problems = run_mavsdk(flow, api_port)
+            with gcs.lock:
+                ext = [m.landed_state for m in gcs.messages if m.get_type() == "EXTENDED_SYS_STATE"]
     finally:
         gcs.close()
     assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+    # EXTENDED_SYS_STATE through the flight, as MAVSDK and the vehicle-side listener saw it:
+    # ON_GROUND -> TAKEOFF -> IN_AIR -> LANDING (the return's descent) -> ON_GROUND
+    phases = [k for i, k in enumerate(landed) if i == 0 or landed[i - 1] != k]
+    assert phases == ["ON_GROUND", "TAKING_OFF", "IN_AIR", "LANDING", "ON_GROUND"], landed
+    raw = [k for i, k in enumerate(ext) if i == 0 or ext[i - 1] != k]
+    assert raw == [1, 3, 2, 4, 1], raw
 
 
 def test_mavsdk_mission_raw_flies_the_qgc_plan(tmp_path):
@@ -518,4 +534,147 @@ def test_mavsdk_action_takeoff_goto_and_land(tmp_path):
             problems = run_mavsdk(flow, api_port)
     finally:
         gcs.close()
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+# -- MAVSDK offboard, parameters and logs -------------------------------------------------------
+OFFBOARD_RUNS = 10
+
+
+async def wait_ned(sdk: Sdk, pred, timeout: float, what: str):
+    return await first(sdk.telemetry.subscribe_position_velocity_ned(), pred, timeout, what)
+
+
+async def offboard_cycle(sdk: Sdk, k: int, FlightMode) -> dict:
+    """MAVSDK's standard offboard sequence from the ground: a setpoint at the current position,
+    offboard.start(), arm, then the climb (a position 5 m up on even runs, vz = -2 m/s on odd
+    ones), a move north, velocity in NED, velocity in the body frame; then land."""
+    from mavsdk.offboard import PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
+    pv = await sdk.telemetry.position_velocity_ned()
+    n0, e0, d0 = pv.position.north_m, pv.position.east_m, pv.position.down_m
+    await sdk.offboard.set_position_ned(PositionNedYaw(n0, e0, d0, 0.0))
+    await sdk.offboard.start()
+    await sdk.arm_and_wait()
+    if k % 2 == 0:
+        await sdk.offboard.set_position_ned(PositionNedYaw(n0, e0, d0 - 5.0, 0.0))
+    else:
+        await sdk.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -2.0, 0.0))
+        await wait_ned(sdk, lambda p: p.position.down_m < d0 - 4.5, 15.0, "climbing through 4.5 m")
+        await sdk.offboard.set_position_ned(PositionNedYaw(n0, e0, d0 - 5.0, 0.0))
+    await wait_ned(sdk, lambda p: abs(p.position.down_m - (d0 - 5.0)) < 0.1 and abs(p.velocity.down_m_s) < 0.1,
+                   20.0, "at 5 m")
+    await sdk.offboard.set_position_ned(PositionNedYaw(n0 + 3.0, e0, d0 - 5.0, 90.0))      # move, face east
+    await wait_ned(sdk, lambda p: math.dist((p.position.north_m, p.position.east_m, p.position.down_m),
+                                            (n0 + 3.0, e0, d0 - 5.0)) < 0.1, 20.0, "3 m north")
+    await first(sdk.telemetry.subscribe_heading(), lambda h: abs(h.heading_deg - 90.0) < 2.0, 10.0, "heading east")
+    out = {}
+    for name, sp, want in (("ned", VelocityNedYaw(-1.0, 0.0, 0.0, 90.0), (-1.0, 0.0)),
+                           ("body", VelocityBodyYawspeed(1.0, 0.0, 0.0, 0.0), (0.0, 1.0))):
+        fn = sdk.offboard.set_velocity_ned if name == "ned" else sdk.offboard.set_velocity_body
+        await fn(sp)
+        await wait_ned(sdk, lambda p: math.hypot(p.velocity.north_m_s - want[0], p.velocity.east_m_s - want[1]) < 0.05,
+                       10.0, f"velocity {name} {want}")
+        pv = await sdk.telemetry.position_velocity_ned()
+        out[name] = (pv.velocity.north_m_s, pv.velocity.east_m_s)
+    pv = await sdk.telemetry.position_velocity_ned()
+    await sdk.offboard.set_position_ned(PositionNedYaw(pv.position.north_m, pv.position.east_m, d0 - 5.0, 90.0))
+    await sdk.offboard.stop()
+    await sdk.action.land()
+    await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 40.0, "disarmed after landing")
+    return out
+
+
+def test_mavsdk_offboard_standard_sequence_from_the_ground_10_times(tmp_path):
+    """Items 2, 3 and 4 of issue 8: the sequence MAVSDK's examples use, ten times in a row on
+    one vehicle, with no refusal (any refusal raises OffboardError or ActionError)."""
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    runs = []
+
+    async def flow(sdk: Sdk):
+        _, _, FlightMode = await sdk.ready_to_fly()
+        for k in range(OFFBOARD_RUNS):
+            runs.append(await offboard_cycle(sdk, k, FlightMode))
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port, timeout=400.0)
+            texts = list(gcs.statustexts)
+    finally:
+        gcs.close()
+    assert len(runs) == OFFBOARD_RUNS
+    assert not [t for t in texts if "rejected" in t or "not available" in t or "denied" in t.lower()], texts
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+def test_mavsdk_typed_parameters_and_log_download(tmp_path):
+    """Item 5 (typed parameters through MAVSDK's typed API) and item 6 (its log_files plugin):
+    no logs before the first flight, one after it, downloaded completely and read by pymavlink."""
+    from mavsdk.plugins.param import ParamError
+    from pymavlink import mavutil
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    got = {}
+
+    async def flow(sdk: Sdk):
+        _, home, FlightMode = await sdk.ready_to_fly()
+        await sdk.param.set_param_int("NAV_DLL_ACT", 2)
+        got["int"] = await sdk.param.get_param_int("NAV_DLL_ACT")
+        await sdk.param.set_param_float("ADRC_X_KP", 2.0)
+        got["float"] = await sdk.param.get_param_float("ADRC_X_KP")
+        with pytest.raises(ParamError):
+            await sdk.param.get_param_float("NAV_DLL_ACT")            # MAVSDK compares types
+        with pytest.raises(ParamError):
+            await sdk.param.set_param_float("NAV_DLL_ACT", 3.0)
+        got["int_after"] = await sdk.param.get_param_int("NAV_DLL_ACT")
+        every = await sdk.param.get_all_params()
+        got["ints"] = {p.name: p.value for p in every.int_params}
+        got["floats"] = {p.name: p.value for p in every.float_params}
+        from mavsdk.plugins.log_files import LogFilesError, LogFilesResult
+        try:                                     # MAVSDK's answer to LOG_ENTRY num_logs = 0
+            got["before"] = await sdk.log_files.get_entries()
+        except LogFilesError as exc:
+            got["before"] = exc.result
+        got["no_logs"] = LogFilesResult.NO_LOGFILES
+        await sdk.action.set_takeoff_altitude(2.0)
+        await sdk.arm_and_wait()
+        await sdk.action.takeoff()
+        await first(sdk.telemetry.subscribe_position(), lambda p: abs(p.relative_altitude_m - 2.0) < 0.2,
+                    20.0, "2 m after takeoff")
+        await sdk.action.land()
+        await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 40.0, "disarmed after landing")
+        await asyncio.sleep(0.5)
+        got["after"] = await sdk.log_files.get_entries()
+        path = tmp_path / "downloaded.tlog"
+        async for result, progress in sdk.log_files.download_log_file(got["after"][0], str(path)):
+            got["progress"] = progress.progress
+        got["path"] = path
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port, timeout=120.0)
+            on_vehicle = gcs.param_get("NAV_DLL_ACT")
+    finally:
+        gcs.close()
+    assert got["int"] == 2 and got["int_after"] == 2 and on_vehicle == 2
+    assert got["float"] == pytest.approx(2.0)
+    assert {"NAV_DLL_ACT", "MIS_TRAJ", "MC_CASCADE", "BAT_N_CELLS"} <= set(got["ints"])
+    assert {"MPC_XY_CRUISE", "ADRC_X_KP"} <= set(got["floats"]) and not set(got["ints"]) & set(got["floats"])
+    assert len(got["ints"]) + len(got["floats"]) == 103
+    assert got["before"] == got["no_logs"] or got["before"] == []
+    [entry] = got["after"]
+    data = got["path"].read_bytes()
+    assert entry.size_bytes > 20000 and len(data) == entry.size_bytes and got["progress"] == pytest.approx(1.0)
+    log = mavutil.mavlink_connection(str(got["path"]))
+    types = set()
+    while (m := log.recv_match()) is not None:
+        types.add(m.get_type())
+    assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "STATUSTEXT"} <= types and "BAD_DATA" not in types
+    # MAVSDK's own words for the two refusals asked for, and for the empty list
+    expected = ("Comparison type mismatch", "Wrong type in param set", "No logs available")
+    problems = [p for p in problems if not any(e in p for e in expected)]
     assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
