@@ -549,7 +549,7 @@ async def offboard_cycle(sdk: Sdk, k: int, FlightMode) -> dict:
     """MAVSDK's standard offboard sequence from the ground: a setpoint at the current position,
     offboard.start(), arm, then the climb (a position 5 m up on even runs, vz = -2 m/s on odd
     ones), a move north, velocity in NED, velocity in the body frame; then land."""
-    from mavsdk.offboard import PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
+    from mavsdk.plugins.offboard import PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
     pv = await sdk.telemetry.position_velocity_ned()
     n0, e0, d0 = pv.position.north_m, pv.position.east_m, pv.position.down_m
     await sdk.offboard.set_position_ned(PositionNedYaw(n0, e0, d0, 0.0))
