@@ -26,11 +26,18 @@ fi
 # ~1.3 GB of map/GUI packages; its console needs only what the test extra lists. The pin is
 # part of the stamp, so changing it reinstalls too.
 MAVPROXY="MAVProxy==1.8.75"
-STAMP="$VENV/.installed-$( (cat "$ROOT/pyproject.toml"; echo "$MAVPROXY") | sha1sum | cut -c1-12)"
+# MAVSDK-Python's classic API (mavsdk<4, gRPC with a bundled mavsdk_server) cannot share an
+# environment with mavsdk 4 (same package name): it goes to its own folder, which the
+# classic-API tests put on a child's PYTHONPATH (tests/clients/).
+MAVSDK_CLASSIC="mavsdk<4"
+STAMP="$VENV/.installed-$( (cat "$ROOT/pyproject.toml"; echo "$MAVPROXY $MAVSDK_CLASSIC") | sha1sum | cut -c1-12)"
 if [ ! -f "$STAMP" ]; then
     echo "installing the package and its extras into $VENV ..." >&2
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$ROOT[test,plot]" >&2
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps "$MAVPROXY" >&2
+    rm -rf "$VENV/mavsdk-classic"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --target "$VENV/mavsdk-classic" \
+        "$MAVSDK_CLASSIC" >&2
     rm -f "$VENV"/.installed-*
     touch "$STAMP"
 fi

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import importlib.util
+import json
 import math
 import os
 import re
@@ -678,3 +679,48 @@ def test_mavsdk_typed_parameters_and_log_download(tmp_path):
     expected = ("Comparison type mismatch", "Wrong type in param set", "No logs available")
     problems = [p for p in problems if not any(e in p for e in expected)]
     assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+# -- MAVSDK-Python's classic API (mavsdk<4) ----------------------------------------------------
+CLASSIC = Path(sys.prefix) / "mavsdk-classic"          # scripts/_venv.sh installs it there
+
+
+def free_tcp_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_mavsdk_classic_api_flies_the_standard_offboard_sequence_10_times(tmp_path):
+    """The same sequence written against `from mavsdk import System` (MAVSDK-Python 3.x and its
+    bundled mavsdk_server), as a child process: the classic package cannot share this
+    environment with mavsdk 4."""
+    if not (CLASSIC / "mavsdk" / "bin" / "mavsdk_server").exists():
+        pytest.fail(f"the classic MAVSDK-Python is not installed in {CLASSIC}: scripts/test installs it "
+                    "(pip install --target .venv/mavsdk-classic 'mavsdk<4', see scripts/_venv.sh)")
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    env = dict(os.environ, PYTHONPATH=str(CLASSIC), PYTHONWARNINGS="ignore::FutureWarning")
+    script = ROOT / "tests" / "clients" / "mavsdk_classic_offboard.py"
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            p = subprocess.Popen([sys.executable, str(script), str(api_port), str(free_tcp_port()),
+                                  str(OFFBOARD_RUNS)], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True, start_new_session=True)
+            try:
+                out, _ = p.communicate(timeout=400)
+            finally:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)          # mavsdk_server with it
+                except ProcessLookupError:
+                    pass
+                p.wait(5)
+            texts = list(gcs.statustexts)
+    finally:
+        gcs.close()
+    result = json.loads(out.strip().splitlines()[-1]) if out.strip() else {"error": "no output"}
+    assert p.returncode == 0 and result["runs"] == OFFBOARD_RUNS, out[-4000:]
+    assert not [t for t in texts if "rejected" in t or "not available" in t or "denied" in t.lower()], texts
