@@ -724,3 +724,34 @@ def test_mavsdk_classic_api_flies_the_standard_offboard_sequence_10_times(tmp_pa
     result = json.loads(out.strip().splitlines()[-1]) if out.strip() else {"error": "no output"}
     assert p.returncode == 0 and result["runs"] == OFFBOARD_RUNS, out[-4000:]
     assert not [t for t in texts if "rejected" in t or "not available" in t or "denied" in t.lower()], texts
+
+
+def test_mavproxy_sets_and_shows_typed_parameters(tmp_path):
+    """MAVProxy reads PX4's byte-wise INT32 parameters (it knows the vehicle is PX4 from its
+    heartbeat) and sets them with their type; floats stay REAL32."""
+    api = Gcs("udpin:127.0.0.1:0")
+    api_port = api.conn.port.getsockname()[1]
+    gcs_port = free_udp_port()
+    mp = None
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            api.wait_heartbeat(10.0)
+            mp = MavProxy(["--master", f"udpin:127.0.0.1:{gcs_port}", "--state-basedir", str(tmp_path),
+                           "--cmd", "set param_ftp 0"], cwd=tmp_path)
+            mp.expect(r"Received (\d+) parameters", 20.0)
+            at = mp.send("param show NAV_DLL_ACT")
+            mp.expect(r"NAV_DLL_ACT\s+1(\.0+)?\s*$", 5.0, at)          # 1, not a denormal float
+            at = mp.send("param set NAV_DLL_ACT 2")
+            mp.expect(r"NAV_DLL_ACT\s+2(\.0+)?\s*$|NAV_DLL_ACT.*(changed|=).*2\b", 5.0, at)
+            at = mp.send("param set ADRC_X_KP 2.5")
+            time.sleep(0.5)
+            at = mp.send("param show ADRC_X_KP")
+            mp.expect(r"ADRC_X_KP\s+2\.5", 5.0, at)
+            assert api.param_get("NAV_DLL_ACT") == 2 and api.param_types["NAV_DLL_ACT"] == 6   # INT32
+            assert api.param_get("ADRC_X_KP") == pytest.approx(2.5)
+            bad = re.findall(r".*(?:can't send|refused|ERROR).*", mp.console(last=10**6))
+            assert not bad, "MAVProxy reported problems:\n" + "\n".join(bad)
+    finally:
+        if mp is not None:
+            mp.close()
+        api.close()
