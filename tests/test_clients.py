@@ -67,7 +67,9 @@ def sitl_pair(tmp_path: Path, gcs_port: int, api_port: int, speed: str = "max"):
     """The real plant and flight controller, sending to gcs_port and api_port."""
     log_path = tmp_path / "sitl.log"
     log = open(log_path, "w")
-    cfg = SitlConfig(speed=speed, gcs_port=gcs_port, api_port=api_port, sim_port=free_udp_port())
+    # each pair keeps its onboard logs in its own folder: the log list starts empty
+    cfg = SitlConfig(speed=speed, gcs_port=gcs_port, api_port=api_port, sim_port=free_udp_port(),
+                     fc_args=["--log-dir", str(tmp_path / "logs")])
     sitl = Sitl(cfg, log=log)
     try:
         sitl.start()
