@@ -4,7 +4,6 @@ times what was measured (in the comments), against the plant's ground truth and 
 equation, not only what the vehicle reports about itself."""
 import csv
 import json
-import math
 
 import numpy as np
 import pytest

@@ -10,8 +10,11 @@ from flightstack.core import FlightCore
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
 from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
+from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
+from flightstack.mavlink.logproto import LogProtocol, LogRecorder
 from flightstack.mavlink.mission import MissionProtocol, event_message
+from flightstack.mavlink.offboard_msgs import ATTITUDE_TARGET_REFUSAL, setpoint_from_message
 from flightstack.mavlink.paramproto import ParamProtocol
 from flightstack.mavlink.telemetry import (DEFAULT_RATES, ID_TO_STREAM, Telemetry, command_ack,
                                             statustext)
@@ -41,50 +44,30 @@ class NoStorage:
         return Reply(Result.FAILED, "No parameter file: start the flight controller with --params FILE")
 
 
-def setpoint_from_message(m):
-    """(Setpoint, None) from SET_POSITION_TARGET_LOCAL_NED, or (None, why). Masked fields are
-    ignored; used ones must be finite. NED in, ENU out."""
-    from flightstack.offboard import Setpoint
-    from quadcommon.frames import ned_to_enu, yaw_ned_to_enu
-    mask = m.type_mask
-    fields = {}
-    groups = (("pos", 0x7, (m.x, m.y, m.z)), ("vel", 0x38, (m.vx, m.vy, m.vz)),
-              ("acc", 0x1C0, (m.afx, m.afy, m.afz)))
-    for name, bits, vals in groups:
-        if mask & bits == bits:
-            fields[name] = None
-        elif mask & bits:
-            return None, f"{name}: give all three axes or none (type_mask 0x{mask:x})"
-        elif not all(math.isfinite(v) for v in vals):
-            return None, f"{name} is not finite"
-        else:
-            fields[name] = ned_to_enu(vals)
-    if mask & 0x200:
-        return None, "force setpoints are not supported"
-    yaw = None if mask & 0x400 else m.yaw
-    rate = None if mask & 0x800 else m.yaw_rate
-    if yaw is not None and not math.isfinite(yaw) or rate is not None and not math.isfinite(rate):
-        return None, "yaw is not finite"
-    if fields["pos"] is None and fields["vel"] is None:
-        return None, "a position or a velocity is required"
-    return Setpoint(fields["pos"], fields["vel"], fields["acc"],
-                    None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
-
-
 class GcsServer:
     def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None,
-                 storage: "ParamStorage | None" = None, log=None):
+                 storage: "ParamStorage | None" = None, log=None, flight_logs=None, log_epoch_us: int = 0):
         """`storage` does the parameter file's I/O (the process edge's); `log(text)` takes one
-        line for the operator's console."""
+        line for the operator's console; `flight_logs` (flightstack.flightlog.FlightLogs) keeps
+        a log of each armed flight, stamped log_epoch_us + simulated time."""
         self.core = core
         self.codec = Codec()
+        # Frames are encoded once, unsigned and with seq 0; each link stamps (and signs) them
+        # per destination (framing.py).
+        self._encoder = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=AUTOPILOT_COMPONENT)
+        signer = None
         if signing_key is not None:
             self.codec.set_signing(signing_key)
+            signer = Signer(signing_key, self.codec.mav.signing.timestamp)
         self.telemetry = Telemetry(core)
-        self.links = [Link.open(u, DEFAULT_RATES) for u in urls]
+        self.links = [Link.open(u, DEFAULT_RATES, signer) for u in urls]
         self.params = ParamProtocol(core.params)
         self.commands = cmds.CommandHandler(self)
         self.mission = MissionProtocol(core, self)
+        self.logproto = LogProtocol(flight_logs)
+        self.recorder = None if flight_logs is None else \
+            LogRecorder(flight_logs, lambda: log_epoch_us + core.time_us)
+        self.sinks = self.links + ([self.recorder] if self.recorder else [])   # what streams go to
         self.storage = storage or NoStorage()
         self.log = log
         self._home_sent_version = -1
@@ -96,11 +79,11 @@ class GcsServer:
 
     # -- sending -------------------------------------------------------------------------
     def encode(self, msg) -> bytes:
-        return self.codec.encode(msg)
+        return msg.pack(self._encoder)
 
     def broadcast(self, msg) -> None:
         data = self.encode(msg)
-        for link in self.links:
+        for link in self.sinks:
             link.send(data, self.now)
 
     def reply(self, link: Link, addr, msg) -> None:
@@ -203,7 +186,7 @@ class GcsServer:
             self.reply(link, addr, statustext(int(Severity.WARNING), err)[0])
 
     def on_param_set(self, m, link, addr, now):
-        msg, err = self.params.set(m.param_id, m.param_value)
+        msg, err = self.params.set(m.param_id, m.param_value, m.param_type)
         if not err:
             why = self.storage.save()              # saved before it is acknowledged
             if why:
@@ -258,17 +241,51 @@ class GcsServer:
 
     # -- offboard --------------------------------------------------------------------------
     def on_set_position_target_local_ned(self, m, link, addr, now):
-        if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            sp, why = None, f"frame {m.coordinate_frame} not supported (use MAV_FRAME_LOCAL_NED)"
-        else:
-            sp, why = setpoint_from_message(m)
+        sp, why = setpoint_from_message(m, self.core.state)
         if why:
-            self.rejected += 1
-            if self._last_sp_warning < now - 5.0:
-                self._last_sp_warning = now
-                self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
+            self._refuse_setpoint(f"SET_POSITION_TARGET_LOCAL_NED: {why}", now)
             return
         self.core.offboard.accept(sp, now, self.core.t)
+
+    def on_set_attitude_target(self, m, link, addr, now):
+        self._refuse_setpoint(ATTITUDE_TARGET_REFUSAL, now)
+
+    def _refuse_setpoint(self, why: str, now: float) -> None:
+        self.rejected += 1
+        self.core.offboard.refuse(why)
+        if self._last_sp_warning < now - 5.0:
+            self._last_sp_warning = now
+            self.say(f"Offboard setpoint rejected: {why}", Severity.WARNING)
+
+    # -- onboard logs (logproto.py) --------------------------------------------------------
+    def on_log_request_list(self, m, link, addr, now):
+        self.logproto.request_list(link, addr, m.start, m.end)
+
+    def on_log_request_data(self, m, link, addr, now):
+        self.logproto.request_data(link, addr, m.id, m.ofs, m.count)
+
+    def on_log_request_end(self, m, link, addr, now):
+        self.logproto.request_end(link)
+
+    def on_log_erase(self, m, link, addr, now):
+        self.logproto.erase()
+
+    def flush_logs(self, now: float) -> None:
+        for link, addr, msgs in self.logproto.pending(now):
+            for x in msgs:
+                link.send_to(addr, self.encode(x))
+
+    def _record(self, armed: bool) -> None:
+        """The onboard log runs from arming to disarming."""
+        rec = self.recorder
+        if rec is None or armed == rec.recording:
+            return
+        if armed:
+            rec.start()
+            if self.log is not None:
+                self.log(f"logging the flight to {rec.logs.entries()[-1].path}")
+        else:
+            rec.stop()
 
     # -- small services ------------------------------------------------------------------
     def on_ping(self, m, link, addr, now):
@@ -300,8 +317,11 @@ class GcsServer:
         self.now = now
         t = self.core.time_us * 1e-6
         tel = self.telemetry
+        armed = self.core.commander.armed
+        if armed:
+            self._record(True)
         encoded: dict[str, bytes] = {}      # each stream encoded once per tick, for all links
-        for link in self.links:
+        for link in self.sinks:
             if t < link.next_any:
                 continue
             rates, due = link.rates, link.next_due
@@ -336,7 +356,11 @@ class GcsServer:
                 self.say(ev.text, ev.severity)
             else:
                 self.broadcast(event_message(self.core, ev))
+        if not armed:
+            self._record(False)             # after the tick's events: "Disarmed" is in the log
         self.flush_params(now)
+        if self.logproto.busy:
+            self.flush_logs(now)
 
     def flush_params(self, now: float) -> None:
         for link, msgs in self.params.pending():
@@ -359,5 +383,7 @@ class GcsServer:
         return now - self.last_gcs_heartbeat > self.core.params.get("COM_DL_LOSS_T")
 
     def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.stop()
         for link in self.links:
             link.close()
