@@ -28,6 +28,7 @@ LANDED_VZ_M_S = 0.25          # this slow vertically,
 PRESSING_M = -0.1             # with the reference below the ground by this much (landing pushes
                               # it 1 m below; hovering low, even at 0.2 m, does not count)
 LANDED_FOR_S = 0.5
+LANDED_THRUST_RATIO = 0.7     # or asking for at least 0.3 g down: in the air that would not be slow
 AIRBORNE_ALT_M = 0.5
 
 
@@ -236,7 +237,7 @@ class Commander:
             return
         alt = state.pos_enu_m[2] - self.ground_z
         if self.flying:
-            self._fly(t, state, alt, dt, ref)
+            self._fly(t, state, alt, dt, ref, facts.thrust_ratio)
         elif self.behaviour is not None and self.behaviour.wants_flight(state):
             self._start_flight()
         elif self.touchdown_t is not None or (not self.took_off and self.mode in (Mode.LAND, Mode.RTL)):
@@ -252,7 +253,8 @@ class Commander:
         if self.armed:
             self._failsafes(t, state, facts)
 
-    def _fly(self, t: float, state: VehicleState, alt: float, dt: float, ref: Reference | None) -> None:
+    def _fly(self, t: float, state: VehicleState, alt: float, dt: float, ref: Reference | None,
+             thrust_ratio: float) -> None:
         if self.behaviour is not None and self.behaviour.update(t, state) is Status.DONE:
             if self.mode == Mode.TAKEOFF:
                 self.say("Takeoff complete", Severity.INFO)
@@ -262,12 +264,17 @@ class Commander:
                 self._enter(t, state, Mode.HOLD)
         if alt > AIRBORNE_ALT_M:
             self.took_off = True
-        self._detect_touchdown(t, state, alt, dt, ref)
+        self._detect_touchdown(t, state, alt, dt, ref, thrust_ratio)
 
     def _detect_touchdown(self, t: float, state: VehicleState, alt: float, dt: float,
-                          ref: Reference | None) -> None:
+                          ref: Reference | None, thrust_ratio: float) -> None:
+        """Touchdown: pushed into the ground (the reference below it), not moving vertically, and
+        either at the take-off height or carried by the ground: the position loop asks for a
+        net 0.3 g down and the vehicle does not move (PX4's land detector tests low thrust the
+        same way; the estimated height drifts with the barometer)."""
         pressing = ref is not None and ref.pos_enu_m[2] - self.ground_z < PRESSING_M
-        if alt < LANDED_ALT_M and abs(state.vel_enu_m_s[2]) < LANDED_VZ_M_S and pressing and \
+        down = alt < LANDED_ALT_M or thrust_ratio < LANDED_THRUST_RATIO
+        if down and abs(state.vel_enu_m_s[2]) < LANDED_VZ_M_S and pressing and \
                 (self.took_off or self.mode in (Mode.LAND, Mode.RTL)):
             self._landed_timer += dt
             if self._landed_timer >= LANDED_FOR_S:

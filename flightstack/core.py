@@ -20,12 +20,15 @@ from flightstack.control.cascade import Cascade, Measurement, Reference
 from flightstack.control.gains import CascadeGains
 from flightstack.estimation import EkfParams
 from flightstack.estimator import TruthEstimator
-from flightstack.events import ACCEPTED, Event, PlantRequest, Reply, Result, Severity
+from flightstack.events import ACCEPTED, Event, LandedState, PlantRequest, Reply, Result, Severity
 from flightstack.failsafe import Facts
-from flightstack.inputs import GpsFix, ImuSample, TruthSample, VehicleState
+from flightstack.inputs import GpsFix, ImuSample, TruthSample, VehicleState, finite
 from flightstack.mission.store import MissionStore
 from flightstack.modes import Mode
 from flightstack.motorcheck import MotorCheck
+from flightstack.sensorcheck import ACCEL_MOVED_M_S2, GYRO_MOVED_RAD_S, MOVING_M_S, StuckCheck
+from flightstack.estimation.status import Source
+from flightstack.vibration import VibrationMonitor
 from flightstack.offboard import OffboardStore
 from flightstack.params import EKF_NAMES, ParamRegistry, cascade_gains, cascade_kind
 from flightstack.scheduler import Scheduler
@@ -34,9 +37,17 @@ NAV_HZ = 50.0                    # commander and navigator
 BATTERY_HZ = 50.0
 REPORT_EVERY = 500               # repeat a recurring problem's message every this many times
 AIRBORNE_CHECK_M = 0.5          # the motor check runs this high above the ground, and higher
+LANDING_NO_CHECK_M = 2.0        # and not in a landing's last metres
 SENSOR_LOST_US = 500_000         # a sensor whose HIL_SENSOR fields stay stale this long is lost
+GPS_LOST_US = 500_000            # no GPS fix this long (5 missed at 10 Hz): GPS lost
 # HIL_SENSOR_UPDATED_FLAGS of each sensor (MAVLink common)
 SENSOR_FIELDS = {"accelerometer": 0x007, "gyroscope": 0x038, "magnetometer": 0x1C0, "barometer": 0x200 | 0x800}
+_AIDING_SOURCE = {"magnetometer": Source.MAG, "barometer": Source.BARO}
+# Without a gyroscope there is no attitude: the motors share one thrust, a little under hover,
+# until the vehicle must be down (PX4's and Betaflight's blind "descend")
+BLIND_THRUST_FRACTION = 0.9
+FORCE_MODEL_MIN_AGL_M = 1.0      # the actuator model stands in for a lost accelerometer above this
+BLIND_MARGIN_S = 3.0
 
 
 @dataclass
@@ -63,6 +74,15 @@ class FlightCore:
         self.commander = Commander(params, {Mode.MISSION: self.mission, Mode.OFFBOARD: self.offboard})
         self.battery = Battery(params.get("BAT_CAPACITY"), int(params.get("BAT_N_CELLS")))
         self.motor_check = MotorCheck(airframe)
+        self.stuck = StuckCheck()
+        self._stuck_reported: set[str] = set()
+        self._resets_seen = 0
+        self._dv_since_fix = [0.0, 0.0, 0.0]     # commanded velocity change since the GPS last changed
+        self._dw_since_gyro = [0.0, 0.0, 0.0]    # commanded rate change since the gyroscope last changed
+        self._f_at_accel_change = 0.0            # the model's specific force when the accelerometer last changed
+        self._blind_until: float | None = None
+        self._height_agl_m = 0.0
+        self.vibration = VibrationMonitor(1.0 / rate_hz)
         self._gains = cascade_gains(params, base_gains)
         self._build(cascade_kind(params))
         self._ekf_params = ekf_params(params)
@@ -87,19 +107,82 @@ class FlightCore:
         self.estimator.on_truth(s)
 
     def on_imu(self, s: ImuSample) -> None:
-        """The HIL_SENSOR of the coming tick: IMU, magnetometer, barometer."""
+        """The HIL_SENSOR of the coming tick: IMU, magnetometer, barometer. A sensor found stuck
+        (flightstack.sensorcheck) has its fields cleared here: the estimator and the failsafes
+        see it as gone."""
+        s = self._drop_stuck(s)
+        if s.fields_updated & 0x007 != 0x007:
+            # No accelerometer: the actuator model stands in (the estimator's docstring), in
+            # free air only; near the ground its reaction makes the model wrong, and zero
+            # acceleration (a slow descent, then rest) is the better guess.
+            st, cmd = self.estimator.state, self.commander
+            free = cmd.flying and st is not None and st.pos_enu_m[2] - cmd.ground_z > FORCE_MODEL_MIN_AGL_M
+            self.estimator.set_assumed_force((0.0, 0.0, self.cascade.thrust_accel) if free else None)
         self.imu = s
         for name, bits in SENSOR_FIELDS.items():
             if s.fields_updated & bits == bits:
                 self._sensor_seen_us[name] = s.time_us
+        if s.fields_updated & 0x007 == 0x007 and finite(s.accel_frd_m_s2):
+            self.vibration.update(s.accel_frd_m_s2)
         self.estimator.on_imu(s)
 
     def on_gps(self, fix: GpsFix) -> None:
         if not all(math.isfinite(v) for v in (fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
             self.rejected_inputs += 1
             return
+        reading = (fix.fix_type, fix.lat_deg, fix.lon_deg, fix.alt_amsl_m, fix.vel_ned_m_s, fix.eph_m, fix.epv_m,
+                   fix.satellites)
+        # moving: the fix reports a speed, or the motors have changed the velocity since the
+        # last fix that differed (the actuator model's acceleration, integrated)
+        vn, ve, vd = fix.vel_ned_m_s
+        dv = self._dv_since_fix
+        moving = (vn * vn + ve * ve + vd * vd >= MOVING_M_S * MOVING_M_S
+                  or dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2] >= MOVING_M_S * MOVING_M_S)
+        if reading != self.stuck.last("gps"):
+            self._dv_since_fix = [0.0, 0.0, 0.0]
+        if self._stuck("gps", self.stuck.aiding("gps", reading, self.estimator.rejecting(Source.GPS_POS), moving)):
+            return                               # not a fix: GPS lost (position failsafe)
         self.gps = fix
         self.estimator.on_gps(fix)
+
+    def _drop_stuck(self, s: ImuSample) -> ImuSample:
+        fu = s.fields_updated
+        drop = 0
+        chk, flying = self.stuck, self._airborne()
+        # what the actuator model says about the IMU (in the air only: on the ground its
+        # reaction holds the vehicle): its specific force, and the rate change it has
+        # commanded since the gyroscope last changed (integrated in tick)
+        f_model = self.cascade.thrust_accel if flying else 0.0
+        if fu & 0x007 == 0x007:
+            if s.accel_frd_m_s2 != chk.last("accelerometer"):
+                self._f_at_accel_change = f_model
+            moved = flying and abs(f_model - self._f_at_accel_change) >= ACCEL_MOVED_M_S2
+            if self._stuck("accelerometer", chk.imu("accelerometer", s.accel_frd_m_s2, moved)):
+                drop |= 0x007
+        if fu & 0x038 == 0x038:
+            dw = self._dw_since_gyro
+            if s.gyro_frd_rad_s != chk.last("gyroscope"):
+                dw[0] = dw[1] = dw[2] = 0.0
+            moved = flying and dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2] >= GYRO_MOVED_RAD_S * GYRO_MOVED_RAD_S
+            if self._stuck("gyroscope", chk.imu("gyroscope", s.gyro_frd_rad_s, moved)):
+                drop |= 0x038
+        for name, value in (("magnetometer", s.mag_frd_gauss), ("barometer", (s.abs_pressure_hpa, s.pressure_alt_m))):
+            bits = SENSOR_FIELDS[name]
+            if fu & bits == bits and self._stuck(name, chk.aiding(name, value, self.estimator.rejecting(_AIDING_SOURCE[name]))):
+                drop |= bits
+        return s._replace(fields_updated=fu & ~drop) if drop else s
+
+    def _stuck(self, name: str, stale: bool) -> bool:
+        """Report a sensor's stuck/unstuck transitions; pass `stale` through."""
+        was = name in self._stuck_reported
+        if stale != was:
+            if stale:
+                self._stuck_reported.add(name)
+                self.events.append(Event(Severity.CRITICAL, f"{name.capitalize() if name != 'gps' else 'GPS'} stuck "
+                                         "(the same reading over and over): ignoring it"))
+            else:
+                self._stuck_reported.discard(name)
+        return stale
 
     def sensors_lost(self) -> tuple[str, ...]:
         """The sensors whose data has not been updated for SENSOR_LOST_US (none before the first)."""
@@ -107,6 +190,11 @@ class FlightCore:
             return ()
         t = self.imu.time_us
         return tuple(n for n, seen in self._sensor_seen_us.items() if t - seen > SENSOR_LOST_US)
+
+    def gps_ok(self) -> bool:
+        """A 3D fix within GPS_LOST_US (a stuck GPS's fixes do not count: on_gps)."""
+        g = self.gps
+        return g is not None and g.fix_type >= 3 and self.time_us - g.time_us <= GPS_LOST_US
 
     @property
     def state(self) -> VehicleState | None:
@@ -215,21 +303,35 @@ class FlightCore:
             wall = wall or WallFacts(offboard_fresh=self.offboard.fresh)
             facts = self._facts(wall)
             cmd.update(t, state, facts, wall.wall_since_arm_s, self.reference)
+            self.estimator.set_landed(not cmd.flying)
+            self._report_resets()
             self.events.extend(self.mission.progress(cmd.mode == Mode.MISSION and cmd.armed))
         controls = [0.0, 0.0, 0.0, 0.0]
         self.reference = None
         if cmd.armed and state is not None:
-            if cmd.flying:
+            if cmd.flying and not self.estimator.imu_ok:
+                controls = self._blind(t)
+            elif cmd.flying:
                 meas = Measurement(state.pos_enu_m, state.vel_enu_m_s, state.att_rad, state.rates_flu_rad_s)
                 if cmd.flight_started != self._flight_seen:
                     self._flight_seen = cmd.flight_started
                     self.motor_check.reset()
                     idle = self.params.get("MOT_IDLE") * self.airframe.thrust_max_n
                     self.cascade.reset(meas, thrust_n=idle)
+                if self._blind_until is not None:        # the IMU is back: fly again from here
+                    self._blind_until = None
+                    self.cascade.reset(meas)
+                self._height_agl_m = state.pos_enu_m[2] - cmd.ground_z
                 ref = cmd.reference(t)
                 self.reference = ref
                 out = self.cascade.update(meas, ref)
                 controls = out if math.isfinite(out[0] + out[1] + out[2] + out[3]) else self._nonfinite(meas)
+                c, dt = self.cascade, 1.0 / self.rate_hz
+                for acc, integral in (((c.u_pos, self._dv_since_fix), (c.u_att, self._dw_since_gyro))
+                                      if self._airborne() else ()):
+                    integral[0] += acc[0] * dt
+                    integral[1] += acc[1] * dt
+                    integral[2] += acc[2] * dt
             else:
                 idle = self.params.get("MOT_IDLE")
                 controls = [idle, idle, idle, idle]
@@ -245,24 +347,72 @@ class FlightCore:
             cmd.events.clear()
         return self.output
 
+    def _report_resets(self) -> None:
+        """A reset after the first (which starts GPS aiding) means GPS disagreed with the
+        estimate for EKF2_NOAID_TOUT and won: say how far the estimate jumped. (PX4 does the
+        same reset; a GPS that jumped and stays wrong moves the whole flight with it.)"""
+        est = self.estimator
+        n = est.reset_count
+        if n != self._resets_seen:
+            if 0 < self._resets_seen < n:
+                self.events.append(Event(Severity.CRITICAL, f"Position estimate reset to GPS after "
+                                         f"{self.params.get('EKF2_NOAID_TOUT') / 1e6:g} s of rejection: "
+                                         f"jumped {est.last_reset_m:.1f} m"))
+            self._resets_seen = n
+
+    def _airborne(self) -> bool:
+        """Flying and clear of the ground (by the estimate)."""
+        cmd, st = self.commander, self.estimator.state
+        return cmd.flying and st is not None and st.pos_enu_m[2] - cmd.ground_z >= AIRBORNE_CHECK_M
+
+    def _blind(self, t: float) -> list[float]:
+        """No IMU in flight (no gyroscope: no attitude, nothing to control on): equal motor
+        thrusts a little under hover, for as long as a fall from the last known height takes,
+        then disarm."""
+        af = self.airframe
+        if self._blind_until is None:
+            a = (1.0 - BLIND_THRUST_FRACTION) * af.gravity_m_s2
+            h = max(self._height_agl_m, 0.0) + 0.5
+            self._blind_until = t + math.sqrt(2.0 * h / a) + BLIND_MARGIN_S
+            self.events.append(Event(Severity.EMERGENCY, "No IMU: descending blind on equal motor thrusts"))
+        if t >= self._blind_until:
+            self._blind_until = None
+            self.commander.disarm(t, force=True, why="Disarmed: blind descent over")
+            return [0.0, 0.0, 0.0, 0.0]
+        u = BLIND_THRUST_FRACTION * af.hover_thrust_n / af.thrust_max_n
+        return [u, u, u, u]
+
     def _facts(self, wall: WallFacts) -> Facts:
         est = self.estimator
         st = est.status
         if st is None:                                   # truth: always valid
             pos_ok = est_ok = est.valid
         else:
-            pos_ok = st.position_valid and st.velocity_valid
+            # GPS lost counts at once: the estimate stays "valid" for EKF2_NOAID_TOUT of dead
+            # reckoning, and a mission would fly on through it
+            pos_ok = st.position_valid and st.velocity_valid and self.gps_ok()
             est_ok = st.attitude_valid and st.height_valid and not st.imu_timeout
         return Facts(gcs_lost=wall.gcs_lost, offboard_fresh=wall.offboard_fresh,
                      battery_remaining=self.battery.remaining,
                      mission_replaced=self.mission.take_replaced(),
                      position_ok=pos_ok, estimate_ok=est_ok, sensors_lost=self.sensors_lost(),
-                     motor_failed=self._motor_failed())
+                     thrust_ratio=self._thrust_ratio(),
+                     motor_failed=self._motor_failed(est_ok and pos_ok and not self.stuck.stale))
 
-    def _motor_failed(self) -> int | None:
-        cmd, st = self.commander, self.state
-        # on or near the ground the ground's reaction looks like a missing motor: only in the air
-        if not cmd.flying or st is None or st.pos_enu_m[2] - cmd.ground_z < AIRBORNE_CHECK_M:
+    def _thrust_ratio(self) -> float:
+        """The vertical thrust the position loop demands over the weight (not the mixer's: it
+        raises the collective to keep every motor turning while the attitude loops act)."""
+        return self.cascade.attref.lift_ratio
+
+    def _motor_failed(self, trusted: bool) -> int | None:
+        """The motor check, only in the air and on an estimate it can trust: on or near the
+        ground (and in a landing's last LANDING_NO_CHECK_M, where the estimated height may be
+        off by the barometer's drift) the ground's reaction looks like a missing motor, and with
+        a sensor gone the attitude observers see the estimator's errors as disturbances."""
+        cmd = self.commander
+        touching = cmd.landed == LandedState.LANDING and self._height_agl_m < LANDING_NO_CHECK_M
+        if not trusted or not self._airborne() or touching:
+            self.motor_check.pause()
             return self.motor_check.failed
         c = self.cascade
         roll, pitch = c.att_channels[0].snapshot(), c.att_channels[1].snapshot()

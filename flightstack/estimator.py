@@ -5,6 +5,10 @@
     valid, reason                                             fit to fly on; why not (PX4's words)
     status -> EkfStatus | None                                health for telemetry (None: truth)
     set_params(EkfParams)                                     EKF2_* parameters (truth ignores them)
+    set_landed(bool)                                          the land detector's verdict
+    rejecting(Source) -> bool, imu_ok                         cheap health for the stuck-sensor check
+    reset_count, last_reset_m                                 position resets to GPS, the last jump
+    set_assumed_force(f_flu | None)                           stands in for a lost accelerometer
     wants_truth                                               the sim link must carry ground truth
 
 `ekf` (the default in the SITL pair) is flightstack.estimation.Ekf, on the IMU, barometer,
@@ -27,6 +31,9 @@ class TruthEstimator:
     """Ground truth with optional white noise on position (m) and attitude (rad)."""
     wants_truth = True
     status = None
+    imu_ok = True
+    reset_count = 0
+    last_reset_m = 0.0
 
     def __init__(self, noise_pos_m: float = 0.0, noise_att_rad: float = 0.0, seed: int = 0):
         self.noise_pos_m = noise_pos_m
@@ -49,6 +56,15 @@ class TruthEstimator:
         pass
 
     def set_params(self, params: EkfParams) -> None:
+        pass
+
+    def set_landed(self, landed: bool) -> None:
+        pass
+
+    def rejecting(self, src) -> bool:
+        return False
+
+    def set_assumed_force(self, f_flu) -> None:
         pass
 
     def on_truth(self, s: TruthSample) -> None:

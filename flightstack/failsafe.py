@@ -14,7 +14,10 @@ again when it clears), and each is configured by its PX4-named parameter:
     position (GPS) lost         the estimator's position     COM_POS_FS_DELAY, then land (PX4's action:
                                 and velocity validity        descend on baro height, dead reckoning)
     estimator unhealthy         attitude or height invalid   land
-    a sensor lost               HIL_SENSOR fields stale      magnetometer, barometer: report, continue
+    a sensor lost               HIL_SENSOR fields stale, or  magnetometer, barometer: report, continue;
+                                the sensor stuck (core,      accelerometer: report, the estimator flies on
+                                flightstack.sensorcheck)     the actuator model; gyroscope: report (the
+                                                             core descends blind, then disarms)
     motor failure               detected from the LESO's     COM_ACT_FAIL_ACT 0 report, 1 hold, 2 land,
                                 disturbance estimates        3 return
 """
@@ -29,6 +32,10 @@ from flightstack.modes import Mode
 from flightstack.params import ACT_FAIL_ACTIONS, DLL_ACTIONS, LOW_BAT_ACTIONS, OBL_ACTIONS, ParamRegistry
 
 _MODES = {"hold": Mode.HOLD, "return": Mode.RTL, "land": Mode.LAND}
+# what losing each sensor leaves: the estimator's and the core's answer to it
+_CONTINUE = "continuing without it"
+_WITHOUT = {"accelerometer": "flying on the gyroscope, GPS and barometer",
+            "gyroscope": "no attitude estimate"}
 
 
 class Failsafe(Enum):
@@ -52,6 +59,7 @@ class Facts:
     offboard_fresh: bool = True
     battery_remaining: float = 1.0        # state of charge, 0..1
     mission_replaced: bool = False        # the mission being flown was replaced by an upload
+    thrust_ratio: float = 1.0             # collective thrust commanded / the weight (the land detector's)
     position_ok: bool = True              # the estimator's horizontal position and velocity are valid
     estimate_ok: bool = True              # its attitude and height are valid, its IMU alive
     sensors_lost: tuple[str, ...] = ()    # sensors whose data stopped (names)
@@ -156,7 +164,7 @@ class Failsafes:
     def _sensors(self, f: Facts, out: list) -> None:
         lost = set(f.sensors_lost)
         for name in sorted(lost - self.lost_sensors):
-            out.append(Decision(Failsafe.SENSOR_LOST, None, f"{name.capitalize()} lost: continuing without it",
+            out.append(Decision(Failsafe.SENSOR_LOST, None, f"{name.capitalize()} lost: {_WITHOUT.get(name, _CONTINUE)}",
                                 Severity.CRITICAL))
         for name in sorted(self.lost_sensors - lost):
             out.append(Decision(Failsafe.SENSOR_LOST, None, f"{name.capitalize()} back", Severity.INFO))

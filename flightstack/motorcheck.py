@@ -36,6 +36,10 @@ class MotorCheck:
         self._candidate = None
         self.failed = None
 
+    def pause(self) -> None:
+        """Not checking this tick: a signature must persist HOLD_S from the next check on."""
+        self._candidate = None
+
     def update(self, t: float, z3_roll: float, z3_pitch: float, thrust_cmd_n) -> int | None:
         """At the navigator rate: the observers' roll and pitch disturbances (rad/s^2) and the
         commanded thrusts (N); returns the failed motor (1-4) once one is found, else None."""

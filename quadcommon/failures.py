@@ -89,7 +89,8 @@ def parse_schedule(sections: list[Section]) -> tuple[Scheduled, ...]:
         s.allow_only("t_s", "unit", "type", "instance", "offset_m")
         t = s.number("t_s", lo=0.0, hi=1e6)
         unit = _UNIT_NAMES[s.string("unit", choices=_UNIT_NAMES)]
-        kind = _KIND_NAMES[s.string("type", choices=_KIND_NAMES)]
+        # YAML 1.1 reads an unquoted `off` as false: take it as the word it was
+        kind = Kind.OFF if s.raw("type", None) is False else _KIND_NAMES[s.string("type", choices=_KIND_NAMES)]
         instance = s.integer("instance", 0, lo=0, hi=MOTORS)
         offset = GPS_WRONG_OFFSET_NED_M
         if s.has("offset_m"):

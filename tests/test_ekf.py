@@ -300,12 +300,39 @@ def test_absurd_readings_are_rejected_too(clean, field, value):
     assert math.dist(ekf.state.pos_enu_m, clean.state.pos_enu_m) < 0.01
 
 
-def test_a_lost_imu_makes_the_estimate_invalid():
+def test_a_lost_gyro_makes_the_estimate_invalid():
     states = static((0.0, 0.0, 5.0), on_ground=False).states(2.0, T)
-    hook = lambda k, st, sen, ekf: k == 500 and sen.inject_failure(SensorUnit.ACCEL, FailureKind.OFF)
+    hook = lambda k, st, sen, ekf: k == 500 and sen.inject_failure(SensorUnit.GYRO, FailureKind.OFF)
     ekf, _, out = fly(states, "px4-gz", EkfParams(EKF2_REQ_GPS_H=0.1), known=True, hook=hook)
-    assert not ekf.valid and ekf.status.imu_timeout and ekf.status.reason is Reason.MISSING_DATA
+    assert not ekf.valid and not ekf.imu_ok and ekf.status.imu_timeout and ekf.status.reason is Reason.MISSING_DATA
     assert out[-1][1].time_us == 998_000                        # the last usable sample's estimate
+
+
+def _accel_lost_spiral(model: bool):
+    """The eq. 37 spiral with the accelerometer off from t = 5 s; with `model`, the assumed
+    specific force is the true one (a perfect actuator model). Max errors after t = 5.2 s."""
+    states = spiral().states(30.0, T)
+
+    def hook(k, st, sen, ekf):
+        if k == 2500:
+            sen.inject_failure(SensorUnit.ACCEL, FailureKind.OFF)
+        if k >= 2500 and model:
+            ekf.set_assumed_force(frd_to_flu(sen.specific_force_frd_m_s2(st)))
+    ekf, _, out = fly(states, "px4-gz", EkfParams(EKF2_REQ_GPS_H=0.1), known=True, hook=hook)
+    after = out[2600:]
+    return (ekf, max(math.dist(s.pos_enu_m, e.pos_enu_m) for s, e in after),
+            max(math.dist(s.vel_enu_m_s, e.vel_enu_m_s) for s, e in after),
+            max(max(abs(a) for a in att_err(s, e)[:2]) for s, e in after))
+
+
+def test_without_the_accelerometer_the_filter_flies_on_the_assumed_force():
+    # measured: position 0.065 m, velocity 0.068 m/s, tilt 0.69 deg (0.31 before the loss);
+    # without a force model (zero acceleration assumed) the velocity error is 0.16 m/s
+    ekf, pos, vel, tilt = _accel_lost_spiral(model=True)
+    assert ekf.valid and ekf.imu_ok and ekf.status.accel_lost
+    assert pos < 0.2 and vel < 0.2 and math.degrees(tilt) < 2.0
+    _, pos0, vel0, _ = _accel_lost_spiral(model=False)
+    assert pos0 < 0.3 and vel < 0.6 * vel0                      # the model is worth having
 
 
 def test_without_gps_the_position_is_invalid_after_the_dead_reckoning_timeout():

@@ -449,3 +449,22 @@ def test_wpl_by_header_with_any_extension_and_blank_lines(tmp_path):
     path.write_text(WPL.replace("\n1\t", "\n\n# a comment\n1\t", 1))
     plan = load_mission(path)
     assert len(plan.items) == 6 and plan.name == "mission"
+
+
+def test_a_failures_list_reads_unquoted_off_and_names_bad_entries(tmp_path):
+    from quadcommon import failures as fl
+    path = tmp_path / "f.yaml"
+    path.write_text("name: f\nfailures:\n  - {t_s: 30, unit: mag, type: off}\n"
+                    "  - {t_s: 20, unit: gps, type: wrong, offset_m: [0, 50, 0]}\n"
+                    "  - {t_s: 25, unit: motor, type: 'off', instance: 3}\n"
+                    "items:\n  - {pos: [0, 0, 2], hold_s: 1}\n")
+    got = load_mission(path).failures
+    assert [(s.t_s, s.failure.unit, s.failure.kind, s.failure.instance) for s in got] == [
+        (20.0, fl.Unit.GPS, fl.Kind.WRONG, 0), (25.0, fl.Unit.MOTOR, fl.Kind.OFF, 3), (30.0, fl.Unit.MAG, fl.Kind.OFF, 0)]
+    assert got[0].failure.offset_ned_m == (0.0, 50.0, 0.0)
+    for entry, words in (("{t_s: 5, unit: mag, type: wrong}", "failures[0].type: failure 'wrong' is not simulated"),
+                         ("{t_s: 5, unit: motor, type: off}", "failures[0].instance: motor failure needs"),
+                         ("{t_s: 5, unit: lidar, type: off}", "failures[0].unit"),
+                         ("{t_s: 5, unit: mag, type: off, offset_m: [1, 2, 3]}", "only a GPS 'wrong' failure")):
+        path.write_text(f"name: f\nfailures:\n  - {entry}\nitems:\n  - {{pos: [0, 0, 2], hold_s: 1}}\n")
+        assert "f.yaml:3" in error_of(path) and words in error_of(path), error_of(path)

@@ -13,7 +13,7 @@ import math
 
 
 class AttitudeReference:
-    __slots__ = ("mass_kg", "g", "gz_lo", "gz_hi", "tan_tilt", "limited")
+    __slots__ = ("mass_kg", "g", "gz_lo", "gz_hi", "tan_tilt", "limited", "lift_ratio")
 
     def __init__(self, mass_kg: float, g: float, thrust_total_max_n: float, tilt_max_deg: float):
         self.mass_kg = mass_kg
@@ -22,6 +22,7 @@ class AttitudeReference:
         self.gz_hi = thrust_total_max_n / mass_kg
         self.tan_tilt = math.tan(math.radians(tilt_max_deg))
         self.limited = False
+        self.lift_ratio = 1.0                    # vertical thrust demanded / weight (after the clip)
 
     def update(self, ax: float, ay: float, az: float, tilt: float, cy: float,
                sy: float) -> tuple[float, float, float]:
@@ -45,6 +46,7 @@ class AttitudeReference:
         roll_d = math.atan(math.cos(pitch_d) * (ax * sy - ay * cy) / gz)
         thrust = self.mass_kg * gz / (tilt if tilt > 0.5 else 0.5)
         self.limited = limited
+        self.lift_ratio = gz / self.g
         return roll_d, pitch_d, thrust
 
 

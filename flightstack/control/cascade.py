@@ -115,6 +115,7 @@ class Cascade:
         self.u_pos = [0.0, 0.0, 0.0]      # realised accelerations over the last interval
         self.u_att = [0.0, 0.0, 0.0]
         self.thrust_cmd_n = [0.0] * 4
+        self.thrust_accel = 0.0
         self.saturated = False
         self.target_att = (0.0, 0.0, 0.0)
 
@@ -192,6 +193,7 @@ class Cascade:
         f, tx, ty, tz = mixer.wrench(self.actuators.apply(cmd))
         self.u_att = [tx / jx, ty / jy, tz / jz]
         a = f / self.mass
+        self.thrust_accel = a                   # the specific force along body up, m/s^2
         self.u_pos = [a * (cyw * sp * crl + sy * sr),
                       a * (sy * sp * crl - cyw * sr),
                       a * cpt * crl - self.g]

@@ -49,6 +49,15 @@ Bad input never reaches the state: a sample with a non-finite or out-of-range fi
 and counted (EkfStatus.rejected_inputs), and a missing IMU stops the prediction and, after
 IMU_TIMEOUT_US, makes the estimate invalid.
 
+Accelerometer lost (its HIL_SENSOR bits absent while the gyro's are present: off, or found stuck
+by the flight controller's flightstack.sensorcheck): the attitude is still integrated from the
+gyro, and the velocity is predicted from the specific force the flight controller's actuator model says
+the motors deliver (set_assumed_force: the collective thrust over the mass, along body up; zero
+world acceleration when none is given), with ACCEL_LOST_Q of process noise for what that model
+misses (drag, wind, motor spread), and GPS velocity and position and the baro correct it. The model says nothing about tilt or accelerometer bias, so
+those states stop being coupled to velocity (their cross-covariances are cleared and Phi's
+dv/dtheta, dv/dba blocks are zero): GPS cannot mis-correct the tilt. EkfStatus.accel_lost says so.
+
 Cost: scalar floats on the per-sample path (nominal and output predictor); numpy only for the
 covariance (100 Hz) and the fusions. closedloop/bench_ekf.py measures it.
 """
@@ -93,6 +102,7 @@ REST_GYRO_RAD_S = 0.05                       # at rest: every sample this quiet 
 REST_ACCEL_TOL = 0.05                        # | |f| - g | / g
 REST_S = 0.5
 ZERO_VEL_NOISE_M_S = 0.1                     # our choice (PX4 fuses zero velocity at rest too)
+ACCEL_LOST_Q = 1.0                           # (m/s)^2 per s of velocity random walk, accel lost
 OBS_RATE_TOL_US = 1000                       # a fusion window may close this much early
 BIAS_CHECK_FRACTION = 0.75                   # PX4 commander: bias > 0.75 limit + 3 sigma fails
 
@@ -215,9 +225,17 @@ class Ekf:
         self._q_bb = p.EKF2_BARO_B_NSD ** 2
         self._q_rate = np.array([0.0] * 3 + [self._q_vel] * 3 + [self._q_ang] * 3 + [self._q_bg] * 3
                                 + [self._q_ba] * 3 + [self._q_bb])
+        if getattr(self, "_accel_lost", False):
+            self._q_rate[3:6] = ACCEL_LOST_Q
         self._gain_dt = -1.0                     # output-predictor gains, computed for this dt
         self._decl = declination_rad() if p.EKF2_DECL_TYPE == 1 else math.radians(p.EKF2_MAG_DECL)
         self._mag_north_enu = 0.5 * math.pi - self._decl     # ENU angle of magnetic north
+
+    def set_landed(self, landed: bool) -> None:
+        """The vehicle's land detector (PX4 feeds EKF2 vehicle_land_detected): zero velocity is
+        fused only on the ground. A hover, or a climb or descent at constant speed, reads like
+        rest to the IMU, and fusing zero velocity then would pull the estimate off the motion."""
+        self._landed = landed
 
     def set_params(self, params: EkfParams) -> None:
         """Take new parameters. Noise, gates and limits apply from the next sample; a change of
@@ -253,6 +271,10 @@ class Ekf:
                                               Source.MAG)}
         self._rejected = {s: 0 for s in (Source.IMU, Source.GPS_POS, Source.BARO, Source.MAG)}
         self._imu_rejected_us = -1
+        self._accel_lost = False
+        self._assumed_f = None
+        self.last_reset_m = 0.0
+        self._q_rate[3:6] = self._q_vel
         self._resets = 0
         self._gps_fix: GpsFix | None = None
         self._gps_fail = Reason.GPS_FIX
@@ -263,6 +285,7 @@ class Ekf:
         self._bb_init = False
         self._fake_next_us = 0
         self._rest_s = 0.0                       # how long the IMU has looked at rest
+        self._landed = getattr(self, "_landed", True)   # the land detector's verdict (set_landed)
         self._fake_pos = (0.0, 0.0)
         self._t_h = 0
         # nominal state at the horizon
@@ -311,9 +334,14 @@ class Ekf:
             self._mag_sample(t, s.mag_frd_gauss)
         if fu & _BARO_BITS == _BARO_BITS:
             self._baro_sample(t, s)
-        if fu & (_ACCEL_BITS | _GYRO_BITS) != (_ACCEL_BITS | _GYRO_BITS):
-            return                               # no IMU data this tick: no prediction
-        ax, ay, az = s.accel_frd_m_s2
+        if fu & _GYRO_BITS != _GYRO_BITS:
+            return                               # no gyro this tick: no prediction
+        accel_lost = fu & _ACCEL_BITS != _ACCEL_BITS
+        if accel_lost != self._accel_lost:
+            if not self._aligned:
+                return                           # alignment needs both
+            self._set_accel_lost(accel_lost)
+        ax, ay, az = self._assumed_accel_frd() if accel_lost else s.accel_frd_m_s2
         gx, gy, gz = s.gyro_frd_rad_s
         chk = ax + ay + az + gx + gy + gz
         if (chk - chk != 0.0 or abs(ax) > ACCEL_LIMIT_M_S2 or abs(ay) > ACCEL_LIMIT_M_S2
@@ -353,6 +381,49 @@ class Ekf:
                             fix.eph_m, fix.epv_m))
 
     @property
+    def reset_count(self) -> int:
+        """Position resets to GPS so far (the first starts GPS aiding); `last_reset_m` is the
+        horizontal jump of the last one."""
+        return self._resets
+
+    def rejecting(self, src: Source) -> bool:
+        """The last fusion attempt of this measurement failed its gate (cheap: no snapshot)."""
+        return self._track[src].rejected
+
+    @property
+    def imu_ok(self) -> bool:
+        """The IMU still drives the prediction (cheap: no snapshot)."""
+        return self._aligned and not self._imu_timed_out()
+
+    def set_assumed_force(self, f_flu) -> None:
+        """The specific force (body FLU, m/s^2) the flight controller's actuator model says the
+        motors deliver, to stand in for a lost accelerometer; None: assume zero acceleration."""
+        self._assumed_f = f_flu
+
+    def _assumed_accel_frd(self):
+        """What the lost accelerometer would read: the actuator model's specific force, or else
+        that of zero world acceleration at the present attitude; plus the bias the filter knows
+        (which the prediction subtracts again)."""
+        bx, by, bz = self._ba
+        f = self._assumed_f
+        if f is not None:
+            return (f[0] + bx, -(f[1] + by), -(f[2] + bz))     # FLU -> FRD
+        w, x, y, z = self._qo
+        g = self.g                               # R^T (0, 0, g): the third row of R, times g
+        return (2.0 * (x * z - w * y) * g + bx, -(2.0 * (y * z + w * x) * g + by),
+                -((1.0 - 2.0 * (x * x + y * y)) * g + bz))
+
+    def _set_accel_lost(self, lost: bool) -> None:
+        self._accel_lost = lost
+        if lost:
+            P = self._P
+            P[0:6, 6:15] = 0.0                   # tilt and biases no longer seen through velocity
+            P[6:15, 0:6] = 0.0
+            self._q_rate[3:6] = ACCEL_LOST_Q
+        else:
+            self._q_rate[3:6] = self._q_vel
+
+    @property
     def status(self) -> EkfStatus:
         P = self._P
         d = np.sqrt(np.maximum(np.diag(P), 0.0)).tolist()
@@ -370,7 +441,8 @@ class Ekf:
             baro_offset_m=self._bb,
             gps_pos=self._track[Source.GPS_POS].snapshot(), gps_vel=self._track[Source.GPS_VEL].snapshot(),
             gps_hgt=self._track[Source.GPS_HGT].snapshot(), baro=self._track[Source.BARO].snapshot(),
-            mag=self._track[Source.MAG].snapshot(), rejected_inputs=dict(self._rejected), resets=self._resets)
+            mag=self._track[Source.MAG].snapshot(), rejected_inputs=dict(self._rejected), resets=self._resets,
+            accel_lost=self._accel_lost)
 
     # -- the filter's state at its horizon, for tests (ENU/FLU) -------------------------------
     def horizon_state(self):
@@ -669,10 +741,11 @@ class Ekf:
         ax, ay, az = self._acc_dv
         phi = _PHI_TEMPLATE.copy()               # dense 16x16 products beat block updates here
         phi[0, 3] = phi[1, 4] = phi[2, 5] = dt
-        phi[3:6, 6:9] = ((0.0, az, -ay), (-az, 0.0, ax), (ay, -ax, 0.0))      # -[a_w T]x
         b = np.array(_rot(self._q))
         b *= -dt                                                                # -R T
-        phi[3:6, 12:15] = b
+        if not self._accel_lost:
+            phi[3:6, 6:9] = ((0.0, az, -ay), (-az, 0.0, ax), (ay, -ax, 0.0))  # -[a_w T]x
+            phi[3:6, 12:15] = b
         phi[6:9, 9:12] = b
         pn = phi @ self._P @ phi.T
         pn[_DIAG, _DIAG] += self._q_rate * dt
@@ -700,7 +773,7 @@ class Ekf:
                 self._fake_pos = (self._p[0], self._p[1])
             if not self._gps_aiding:
                 self._fuse_fake_position()
-                if self._rest_s >= REST_S + self._lag_us * 1e-6:
+                if self._landed and self._rest_s >= REST_S + self._lag_us * 1e-6:
                     self._fuse_zero_velocity()      # at rest since before the horizon
 
     def _scalar(self, i: int, innov: float, r: float) -> None:
@@ -811,6 +884,7 @@ class Ekf:
         self._po = tuple(self._po[i] + dp[i] for i in range(3))
         self._gps_aiding = True
         self._resets += 1
+        self.last_reset_m = math.hypot(dp[0], dp[1])
         self._track[Source.GPS_POS].record(t_obs, (0.0, 0.0), (var[0], var[1]), (0.0, 0.0), True)
         if reset_v:
             self._track[Source.GPS_VEL].record(t_obs, (0.0, 0.0, 0.0), (var[3],) * 3, (0.0,) * 3, True)
@@ -829,11 +903,22 @@ class Ekf:
         s = pht[2] + pht[IBB] + r
         ratio = innov * innov / (p.EKF2_BARO_GATE ** 2 * s)
         ok = ratio <= 1.0
-        if ok:
+        if ok and self._recent(Source.GPS_HGT):
             k = pht / s
             dx = self._dx
             dx += k * (innov - dx[2] - dx[IBB])
             P -= np.outer(k, pht)
+            self._inject()
+        elif ok:
+            # Without GPS height the baro is the height reference (PX4's EKF2_HGT_REF falls back
+            # to it): its offset is only observable against another height, so it is held (a
+            # "consider" state, Schmidt's update) instead of absorbing every height change.
+            k = pht / s
+            k[IBB] = 0.0
+            dx = self._dx
+            dx += k * (innov - dx[2] - dx[IBB])
+            khp = np.outer(k, pht)
+            P += -khp - khp.T + s * np.outer(k, k)
             self._inject()
         self._track[Source.BARO].record(t_obs, (innov,), (s,), (ratio,), ok)
 

@@ -77,3 +77,4 @@ class EkfStatus(NamedTuple):
     mag: Measurement
     rejected_inputs: dict                  # Source -> count of non-finite or absurd samples refused
     resets: int                            # position/velocity resets to GPS (fusion start, timeout)
+    accel_lost: bool = False               # predicting without the accelerometer (ekf docstring)

@@ -355,7 +355,9 @@ class GcsServer:
             if type(ev) is Event:
                 self.say(ev.text, ev.severity)
             else:
-                self.broadcast(event_message(self.core, ev))
+                msg = event_message(self.core, ev)     # None: not the GCS's (a PlantRequest)
+                if msg is not None:
+                    self.broadcast(msg)
         if not armed:
             self._record(False)             # after the tick's events: "Disarmed" is in the log
         self.flush_params(now)

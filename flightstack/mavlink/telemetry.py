@@ -40,9 +40,30 @@ DEFAULT_RATES = {
     "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0,
     "LOCAL_POSITION_NED": 10.0, "VFR_HUD": 4.0, "BATTERY_STATUS": 0.5, "MISSION_CURRENT": 1.0,
     "POSITION_TARGET_LOCAL_NED": 10.0, "SERVO_OUTPUT_RAW": 5.0, "DEBUG_VECT": 10.0,
+    # the estimator and the sensors, as PX4 reports them; 0: on request (SET_MESSAGE_INTERVAL,
+    # REQUEST_MESSAGE) only
+    "ESTIMATOR_STATUS": 1.0, "SCALED_PRESSURE": 1.0, "ALTITUDE": 1.0, "VIBRATION": 0.5,
+    "ODOMETRY": 0.0, "HIGHRES_IMU": 0.0,
 }
 STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES}
 ID_TO_STREAM = {v: k for k, v in STREAM_IDS.items()}
+
+
+SENSOR_BITS = {"gyroscope": S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accelerometer": S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               "magnetometer": S.MAV_SYS_STATUS_SENSOR_3D_MAG, "barometer": S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}
+F = mavlink
+EST_FLAGS = ((lambda st: st.attitude_valid, F.ESTIMATOR_ATTITUDE),
+             (lambda st: st.velocity_valid, F.ESTIMATOR_VELOCITY_HORIZ | F.ESTIMATOR_VELOCITY_VERT),
+             (lambda st: st.position_valid, F.ESTIMATOR_POS_HORIZ_REL | F.ESTIMATOR_POS_HORIZ_ABS),
+             (lambda st: st.height_valid, F.ESTIMATOR_POS_VERT_ABS),
+             (lambda st: st.gps_pos.rejected, F.ESTIMATOR_GPS_GLITCH),
+             (lambda st: st.imu_timeout or st.accel_lost, F.ESTIMATOR_ACCEL_ERROR))
+
+
+def _ratio(m) -> float:
+    """The largest test ratio of a measurement's axes (0 when it was never tried)."""
+    r = [v for v in m.test_ratio if math.isfinite(v)]
+    return max(r) if r else 0.0
 
 
 def _cm_or_unknown(m: float) -> int:
@@ -169,20 +190,36 @@ class Telemetry:
     def _sys_status(self):
         core = self.core
         ready = core.readiness()
-        gps_ok = ready.gps_fix
         armed = core.commander.armed
         present = SENSORS | GPS_BIT | CONTROL | BATTERY_BIT | PREARM_BIT
         enabled = SENSORS | GPS_BIT | BATTERY_BIT | PREARM_BIT | (CONTROL if armed else 0)
         # GEOFENCE in health only: there is no fence to breach (MAVProxy reads a missing health
         # bit as "fence breach")
-        health = ((SENSORS if core.estimator.valid else 0) | (GPS_BIT if gps_ok else 0) | CONTROL | BATTERY_BIT
-                  | S.MAV_SYS_STATUS_GEOFENCE)
+        health = self.sensor_health(ready) | CONTROL | BATTERY_BIT | S.MAV_SYS_STATUS_GEOFENCE
         if core.commander.armed or self.prearm_ok():
             health |= PREARM_BIT
         b = core.battery
         return [mavlink.MAVLink_sys_status_message(
             present, enabled, health, 100, int(b.voltage_v * 1000), int(b.current_a * 100),
             int(round(b.remaining * 100)), 0, 0, 0, 0, 0, 0)]
+
+    def sensor_health(self, ready) -> int:
+        """Live health bits: a sensor whose data keeps coming (and is not stuck); GPS with a
+        recent 3D fix the estimator fuses; AHRS when the estimator's attitude is valid."""
+        core = self.core
+        lost = set(core.sensors_lost()) if core.imu is not None else set(SENSOR_BITS)
+        bits = 0
+        for name, bit in SENSOR_BITS.items():
+            if name not in lost:
+                bits |= bit
+        st = core.estimator.status
+        if st is None:                          # truth: the plant's state stands in for everything
+            return (bits | SENSORS | (GPS_BIT if ready.gps_fix else 0)) if core.estimator.valid else bits
+        if core.gps_ok() and st.gps_pos.fused_count > 0 and not st.gps_pos.rejected:
+            bits |= GPS_BIT
+        if st.attitude_valid:
+            bits |= S.MAV_SYS_STATUS_AHRS
+        return bits
 
     def prearm_ok(self) -> bool:
         r = self.core.readiness()
@@ -246,6 +283,74 @@ class Telemetry:
                 mavlink.MAVLink_debug_vect_message(b"KP_NED", us, *(abs(v) for v in kp)),
                 mavlink.MAVLink_debug_vect_message(b"KD_NED", us, *(abs(v) for v in kd))]
 
+    # -- the estimator and the sensors -------------------------------------------------
+    def _estimator_status(self):
+        st = self.core.estimator.status
+        if st is None:
+            return []
+        flags = 0
+        for test, bit in EST_FLAGS:
+            if test(st):
+                flags |= bit
+        sp = st.pos_sigma_enu_m
+        return [mavlink.MAVLink_estimator_status_message(
+            self.core.time_us, flags, _ratio(st.gps_vel), _ratio(st.gps_pos), max(_ratio(st.baro), _ratio(st.gps_hgt)),
+            _ratio(st.mag), 0.0, 0.0, math.hypot(sp[0], sp[1]), sp[2])]
+
+    def _odometry(self):
+        core = self.core
+        state, st = core.state, core.estimator.status
+        if state is None:
+            return []
+        q = quat_enu_flu_to_ned_frd(state.quat_enu_flu)
+        p, v = enu_to_ned(state.pos_enu_m), enu_to_ned(state.vel_enu_m_s)
+        w = flu_to_frd(state.rates_flu_rad_s)
+        nan21 = [math.nan] * 21
+        pose_cov, vel_cov = list(nan21), list(nan21)
+        if st is not None:
+            # the upper-right triangle, row-major: the diagonal entries sit at 0, 6, 11, 15, 18, 20
+            sp, sa, sv = enu_to_ned(st.pos_sigma_enu_m), enu_to_ned(st.att_sigma_rad), enu_to_ned(st.vel_sigma_enu_m_s)
+            for k, s in zip((0, 6, 11, 15, 18, 20), (*sp, *sa)):
+                pose_cov[k] = s * s
+            for k, s in zip((0, 6, 11), sv):
+                vel_cov[k] = s * s
+        return [mavlink.MAVLink_odometry_message(
+            core.time_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, p[0], p[1], p[2], list(q),
+            v[0], v[1], v[2], w[0], w[1], w[2], pose_cov, vel_cov, st.resets if st is not None else 0,
+            mavlink.MAV_ESTIMATOR_TYPE_NAIVE if st is None else mavlink.MAV_ESTIMATOR_TYPE_AUTOPILOT, 0)]
+
+    def _highres_imu(self):
+        s = self.core.imu
+        if s is None:
+            return []
+        return [mavlink.MAVLink_highres_imu_message(
+            s.time_us, *s.accel_frd_m_s2, *s.gyro_frd_rad_s, *s.mag_frd_gauss, s.abs_pressure_hpa, 0.0,
+            s.pressure_alt_m, s.temperature_degc, s.fields_updated & 0x1FFF, 0)]
+
+    def _scaled_pressure(self):
+        s = self.core.imu
+        if s is None:
+            return []
+        return [mavlink.MAVLink_scaled_pressure_message(self.time_boot_ms, s.abs_pressure_hpa, 0.0,
+                                                        int(round(s.temperature_degc * 100)), 0)]
+
+    def _altitude(self):
+        core = self.core
+        st = core.state
+        if st is None:
+            return []
+        home = core.commander.home
+        amsl = core.geo_home.alt_m + st.pos_enu_m[2]
+        baro = core.imu.pressure_alt_m if core.imu is not None else math.nan
+        return [mavlink.MAVLink_altitude_message(core.time_us, baro, amsl, st.pos_enu_m[2],
+                                                 st.pos_enu_m[2] - (home[2] if home else 0.0), math.nan, math.nan)]
+
+    def _vibration(self):
+        v = self.core.vibration
+        x, y, z = v.levels_m_s2
+        c = v.clipping
+        return [mavlink.MAVLink_vibration_message(self.core.time_us, x, y, z, c[0], c[1], c[2])]
+
 
 def statustext(severity: int, text: str) -> list:
     """STATUSTEXT messages for a text of any length (50 characters per chunk, linked by id)."""
@@ -261,4 +366,3 @@ def statustext(severity: int, text: str) -> list:
 
 def command_ack(command: int, result: Result, target_system: int, target_component: int):
     return mavlink.MAVLink_command_ack_message(command, int(result), 0, 0, target_system, target_component)
-
