@@ -8,73 +8,52 @@ A `Section` wraps one mapping of a loaded file. Its getters check type and range
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-import yaml
+from quadcommon import safeyaml
+from quadcommon.safeyaml import Node
 
 
 class ConfigError(ValueError):
     """A data or configuration file (or value) is unusable; the message says where and why."""
 
 
-@dataclass(frozen=True)
-class _Node:
-    value: Any
-    line: int  # 1-based line of the value in its file
+_Node = Node                 # (value, 1-based line); the JSON reader's nodes have the same shape
 
-
-def _scalar(node: yaml.ScalarNode) -> Any:
-    loader = yaml.SafeLoader("")
-    try:
-        return loader.construct_object(node)
-    finally:
-        loader.dispose()
-
-
-def _to_plain(node: yaml.Node) -> Any:
-    if isinstance(node, yaml.MappingNode):
-        out: dict[str, _Node] = {}
-        for key_node, value_node in node.value:
-            key = str(_scalar(key_node)) if isinstance(key_node, yaml.ScalarNode) else str(key_node)
-            if key in out:
-                raise ConfigError(f"line {key_node.start_mark.line + 1}: {key}: duplicate key")
-            out[key] = _Node(_to_plain(value_node), value_node.start_mark.line + 1)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_Node(_to_plain(v), v.start_mark.line + 1) for v in node.value]
-    return _scalar(node)
+MAX_FILE_BYTES = 4 << 20     # a data file larger than this is refused unread (a 2000-item .plan is 1 MB)
 
 
 def load_text(text: str, source: str) -> "Section":
-    """Parse YAML text into a root `Section`; `source` names it in messages."""
+    """Parse YAML text into a root `Section`; `source` names it in messages. The reader is
+    quadcommon.safeyaml's: bounded in depth, size and values, with no aliases or tags."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}" if mark is not None else source
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{where}: not valid YAML: {problem}") from None
+        root = safeyaml.parse(text)
+    except safeyaml.YamlRefused as exc:
+        raise ConfigError(f"{source}:{exc.line}: {exc.problem}") from None
     if root is None:
-        raise ConfigError(f"{source}: file is empty")
-    try:
-        data = _to_plain(root)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}:{str(exc)[5:]}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}:1: expected a mapping of keys at the top level")
-    return Section(data, source, "", 1)
+        raise ConfigError(f"{source}:1: file is empty")
+    if not isinstance(root.value, dict):
+        raise ConfigError(f"{source}:{root.line}: expected a mapping of keys at the top level")
+    return Section(root.value, source, "", root.line)
 
 
 def read_text(path: str | Path) -> str:
-    """A data file's text; ConfigError (naming the file) if it cannot be read as UTF-8."""
+    """A data file's text; ConfigError (naming the file, and the line where that means
+    something) if it cannot be read, is larger than MAX_FILE_BYTES or is not UTF-8."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}:1: file is too large: data files have at most {MAX_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ConfigError(f"{path}:{line}: not a UTF-8 text file (byte 0x{data[exc.start]:02x} "
+                          f"at offset {exc.start})") from None
 
 
 def load_file(path: str | Path) -> "Section":
@@ -141,7 +120,7 @@ class Section:
                 hi: int | None = None) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be an integer, got {value!r}")
+            raise self.error(key, f"must be an integer, got {show(value)}")
         if lo is not None and value < lo:
             raise self.error(key, f"must be >= {lo}, got {value}")
         if hi is not None and value > hi:
@@ -151,23 +130,23 @@ class Section:
     def string(self, key: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None) -> str:
         value = self.raw(key, default)
         if not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {value!r}")
+            raise self.error(key, f"must be a string, got {show(value)}")
         if choices is not None:
             choices = list(choices)
             if value not in choices:
-                raise self.error(key, f"unknown name {value!r}; expected one of {', '.join(choices)}")
+                raise self.error(key, f"unknown name {show(value)}; expected one of {', '.join(choices)}")
         return value
 
     def boolean(self, key: str, default: Any = _MISSING) -> bool:
         value = self.raw(key, default)
         if not isinstance(value, bool):
-            raise self.error(key, f"must be true or false, got {value!r}")
+            raise self.error(key, f"must be true or false, got {show(value)}")
         return value
 
     def vector(self, key: str, n: int, default: Any = _MISSING, **limits: Any) -> tuple[float, ...]:
         value = self.raw(key, default)
         if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+            raise self.error(key, f"must be a list of {n} numbers, got {show(value)}")
         return tuple(check_number(v, lambda p: self.error(key, p), **limits) for v in value)
 
     def section(self, key: str, default: Any = _MISSING) -> "Section":
@@ -213,6 +192,12 @@ class Section:
                 raise self.error(key, "unknown key")
 
 
+def show(value: Any, limit: int = 60) -> str:
+    """repr(value) cut to `limit` characters, for messages about values from files."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _strip(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _strip(v.value) for k, v in value.items()}
@@ -227,8 +212,11 @@ def check_number(value: Any, err, *, lo: float | None = None, hi: float | None =
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         if isinstance(value, str) and value.strip().lower() in ("nan", ".nan"):
             raise err("must be a finite number, got NaN")
-        raise err(f"must be a number, got {value!r}")
-    value = float(value)
+        raise err(f"must be a number, got {show(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise err(f"must be a finite number, got an integer of {len(str(value))} digits") from None
     if math.isnan(value):
         raise err("must be a finite number, got NaN")
     if math.isinf(value) and not allow_inf:

@@ -10,6 +10,7 @@ from json.scanner import NUMBER_RE
 from typing import Any, NamedTuple
 
 from quadcommon.config import ConfigError
+from quadcommon.safeyaml import INT_LIMIT, MAX_DEPTH, MAX_INT_CHARS, MAX_NODES
 
 
 class JsonNode(NamedTuple):
@@ -23,13 +24,16 @@ class JsonReader:
     """Strict JSON (what json.loads reads, without NaN/Infinity) keeping every value's line.
 
     The stdlib decoder cannot report positions of values it accepted, and the errors for a .plan
-    must name the line; strings and numbers are scanned with the stdlib's own pieces."""
+    must name the line; strings and numbers are scanned with the stdlib's own pieces. Bounded as
+    the YAML reader is (quadcommon.safeyaml): nesting, number of values, size of integers."""
     _WS = re.compile(r"[ \t\n\r]*")
 
     def __init__(self, text: str, source: str):
         self.text = text
         self.source = source
         self._newlines = [m.start() for m in re.finditer("\n", text)]
+        self._depth = 0
+        self._nodes = 0
 
     def line(self, pos: int) -> int:
         return bisect.bisect_left(self._newlines, pos) + 1
@@ -49,11 +53,17 @@ class JsonReader:
 
     def _value(self, pos: int) -> tuple[JsonNode, int]:
         text, line = self.text, self.line(pos)
+        self._nodes += 1
+        if self._nodes > MAX_NODES:
+            raise self.fail(pos, f"more than {MAX_NODES} values in one file")
         c = text[pos:pos + 1]
-        if c == "{":
-            return self._object(pos + 1, line)
-        if c == "[":
-            return self._array(pos + 1, line)
+        if c == "{" or c == "[":
+            if self._depth >= MAX_DEPTH:
+                raise self.fail(pos, f"nested more than {MAX_DEPTH} levels deep")
+            self._depth += 1
+            node = self._object(pos + 1, line) if c == "{" else self._array(pos + 1, line)
+            self._depth -= 1
+            return node
         if c == '"':
             s, end = self._string(pos)
             return JsonNode(s, line), end
@@ -63,7 +73,10 @@ class JsonReader:
         m = NUMBER_RE.match(text, pos)
         if m:
             integer, frac, exp = m.groups()
-            value = float(m.group()) if frac or exp else int(integer)
+            if frac or exp:
+                value = float(m.group())
+            elif len(integer) >= MAX_INT_CHARS or abs(value := int(integer)) >= INT_LIMIT:
+                raise self.fail(pos, f"integer too large: {integer[:20]}... (the limit is 2^63)")
             return JsonNode(value, line), m.end()
         raise self.fail(pos, f"unexpected character {c!r}" if c else "unexpected end of file")
 

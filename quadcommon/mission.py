@@ -34,6 +34,8 @@ GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAM
 RELATIVE_ALT_FRAMES = {FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 POSITION_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 
+MAX_ITEMS = 2000              # items a mission holds: the vehicle's limit, for uploads and files alike
+
 # MIS_TRAJ: how items become the reference the controller tracks
 TRAJECTORIES = {"waypoints": 0, "timed-step": 1, "timed-spline": 2}
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import math
 
-from quadcommon.config import ConfigError, Section
+from quadcommon.config import ConfigError, Section, show
 from quadcommon.jsonfile import JsonNode, JsonReader
-from quadcommon.mission import SUPPORTED_COMMANDS, MissionItem, MissionPlan, check_item
+from quadcommon.mission import MAX_ITEMS, SUPPORTED_COMMANDS, MissionItem, MissionPlan, check_item
 from quadcommon.missionfields import item_error, lat_lon_alt, supported
 
 
@@ -19,7 +19,7 @@ def load_plan(text: str, source: str, stem: str) -> MissionPlan:
     root = Section(top.value, source, "", top.line)
     file_type = root.string("fileType")
     if file_type != "Plan":
-        raise root.error("fileType", f'must be "Plan" (a QGroundControl plan), got {file_type!r}')
+        raise root.error("fileType", f'must be "Plan" (a QGroundControl plan), got {show(file_type)}')
     _check_version(root, 1)
     mission = root.section("mission")
     _check_version(mission, 2)
@@ -35,6 +35,8 @@ def load_plan(text: str, source: str, stem: str) -> MissionPlan:
     nodes = top.value["mission"].value["items"].value
     if not nodes:
         raise mission.error("items", "is empty: the plan has no mission items")
+    if len(nodes) > MAX_ITEMS:
+        raise mission.error("items", f"{len(nodes)} items; a mission holds at most {MAX_ITEMS}")
     items = []
     for i, node in enumerate(nodes):
         where = f"mission.items[{i}]"
@@ -68,7 +70,7 @@ def _plan_item(s: Section, data: dict[str, JsonNode], where: str) -> MissionItem
         raise s.error("type", f"ComplexItem ({what}) is not supported: expand it into simple "
                               f"waypoint items in QGC")
     if kind != "SimpleItem":
-        raise s.error("type", f"unknown item type {kind!r}; expected SimpleItem")
+        raise s.error("type", f"unknown item type {show(kind)}; expected SimpleItem")
     command = s.integer("command")
     if command not in SUPPORTED_COMMANDS:
         raise s.error("command", f"command {command} is not supported; the vehicle flies {supported()}")
@@ -77,7 +79,7 @@ def _plan_item(s: Section, data: dict[str, JsonNode], where: str) -> MissionItem
 
     raw = s.raw("params")
     if not isinstance(raw, list) or len(raw) != 7:
-        raise s.error("params", f"must be a list of 7 numbers (null for NaN), got {raw!r}")
+        raise s.error("params", f"must be a list of 7 numbers (null for NaN), got {show(raw)}")
     params = []
     for k, node in enumerate(data["params"].value):
         v = node.value
@@ -86,7 +88,7 @@ def _plan_item(s: Section, data: dict[str, JsonNode], where: str) -> MissionItem
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isinf(v):
             raise item_error(s.source, node.line, f"{where}.params[{k}]",
-                              f"must be a finite number or null, got {v!r}")
+                              f"must be a finite number or null, got {show(v)}")
         params.append(float(v))
     p1, p2, p3, p4, x, y, z = params
     item = MissionItem(command, frame, p1, p2, p3, p4, x, y, z, autocontinue)

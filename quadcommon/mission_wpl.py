@@ -4,8 +4,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from quadcommon.config import ConfigError
-from quadcommon.mission import SUPPORTED_COMMANDS, MissionItem, MissionPlan, check_item
+from quadcommon.config import ConfigError, show
+from quadcommon.mission import MAX_ITEMS, SUPPORTED_COMMANDS, MissionItem, MissionPlan, check_item
 from quadcommon.missionfields import item_error, supported
 
 WPL_HEADER = "QGC WPL 110"
@@ -63,6 +63,9 @@ def load_wpl(text: str, source: str, stem: str) -> MissionPlan:
         if not line or line.startswith("#"):
             continue
         cols = line.split()
+        if len(items) == MAX_ITEMS:
+            raise ConfigError(f"{source}:{lineno}: items: more than {MAX_ITEMS} items; a mission holds "
+                              f"at most {MAX_ITEMS}")
         if len(cols) != len(_WPL_COLUMNS):
             raise ConfigError(f"{source}:{lineno}: columns: expected {len(_WPL_COLUMNS)} "
                               f"({' '.join(_WPL_COLUMNS)}), got {len(cols)}")
@@ -95,14 +98,14 @@ def _wpl_int(text: str, col: int, err) -> int:
     try:
         return int(text)
     except ValueError:
-        raise err(col, f"must be an integer, got {text!r}") from None
+        raise err(col, f"must be an integer, got {show(text)}") from None
 
 
 def _wpl_float(text: str, col: int, err) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise err(col, f"must be a number, got {text!r}") from None
+        raise err(col, f"must be a number, got {show(text)}") from None
     if math.isinf(value):
-        raise err(col, f"must be a finite number or nan, got {text!r}")
+        raise err(col, f"must be a finite number or nan, got {show(text)}")
     return value

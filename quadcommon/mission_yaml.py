@@ -9,7 +9,7 @@ from quadcommon.frames import enu_to_ned, yaw_enu_to_ned
 from quadcommon.mission import (
     DO_CHANGE_SPEED, FRAME_GLOBAL_RELATIVE_ALT, FRAME_LOCAL_NED, FRAME_MISSION, NAV_COMMANDS,
     NAV_LAND, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
-    TRAJECTORIES, MissionItem, MissionPlan, check_item)
+    MAX_ITEMS, TRAJECTORIES, MissionItem, MissionPlan, check_item)
 from quadcommon.missionfields import MAX_COORD_M, check_length, item_error, lat_lon_alt
 
 START_PARAM = "MIS_START_T"   # s of simulated time before which a timed sequence does not start
@@ -80,6 +80,8 @@ def load_yaml(text: str, source: str) -> MissionPlan:
     sections = root.sections("items")
     if not sections:
         raise root.error("items", "must not be empty: give at least one item")
+    if len(items) + len(sections) > MAX_ITEMS:
+        raise root.error("items", f"{len(items) + len(sections)} items; a mission holds at most {MAX_ITEMS}")
     for i, s in enumerate(sections):
         s.allow_only(*_ALL_ITEM_KEYS)
         kind = s.string("type", "waypoint", choices=_ITEM_KEYS)

@@ -2,7 +2,7 @@
 the checked [lat, lon, alt] triple."""
 from __future__ import annotations
 
-from quadcommon.config import ConfigError, Section
+from quadcommon.config import ConfigError, Section, show
 from quadcommon.mission import SUPPORTED_COMMANDS
 
 MAX_COORD_M = 1e5            # the limit check_item puts on local metres and altitudes
@@ -19,7 +19,7 @@ def supported() -> str:
 def check_length(s: Section, key: str, what: str) -> None:
     value = s.raw(key)
     if not isinstance(value, list) or len(value) != 3:
-        raise s.error(key, f"must be {what}: a list of 3 numbers, got {value!r}")
+        raise s.error(key, f"must be {what}: a list of 3 numbers, got {show(value)}")
 
 
 def lat_lon_alt(s: Section, key: str, what: str) -> tuple[float, float, float]:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import math
 
+from quadcommon import mission as mi
 from quadcommon.geodesy import Home
 from flightstack.events import ACCEPTED, ItemReached, MissionProgress, MissionState, Reply, Result
 from flightstack.inputs import VehicleState
 from flightstack.mission.executor import MissionBehaviour, to_targets
 from flightstack.params import ParamRegistry
 
-LIMIT = 2000                  # items the vehicle holds (uploads and mission files alike)
+LIMIT = mi.MAX_ITEMS          # items the vehicle holds (uploads and mission files alike)
 
 
 class MissionStore:
