@@ -53,6 +53,9 @@ def parse(argv):
     p.add_argument("--seed", type=int, default=0, help="seed of the estimator noise (default 0)")
     p.add_argument("--sim-timeout", type=positive_float, default=3.0, metavar="S",
                    help="wall seconds without HIL_SENSOR before the sim link counts as lost (default 3)")
+    p.add_argument("--connect-timeout", type=_nonneg, default=30.0, metavar="S",
+                   help="wall seconds to wait for the plant's first HIL_SENSOR before giving up "
+                        "(default 30; 0 = wait for ever)")
     p.add_argument("--autostart", default=None, metavar="MISSION",
                    help="load this mission file (.yaml, .plan, .waypoints) and fly it on its own at t = 1 s")
     p.add_argument("--signing-key", default=None, metavar="HEX",

@@ -32,6 +32,8 @@ from flightstack.simport import SimPort
 
 PROG = "flightstack"
 EXIT_SIM_LOST = 3
+FIRST_TICK_MAX_US = 3_600_000_000   # the lockstep starts at t = 0; a first step later than this is not believed
+BAD_TICK_LOG_INTERVAL_S = 5.0
 
 
 def log(msg: str) -> None:
@@ -65,7 +67,8 @@ class FlightController:
         self.arm_wall: float | None = None
         self.stop = False
         self.exit_code = 0
-        self.stale_ticks = 0
+        self.stale_ticks = 0                # HIL_SENSORs dropped: not the step the lockstep owes us
+        self._bad_tick_logged = -1e9
 
     # -- the sim link --------------------------------------------------------------------
     def on_values(self, values, now: float) -> None:
@@ -79,22 +82,27 @@ class FlightController:
             elif kind is GpsFix:
                 core.on_gps(v)
             elif kind is SimAck and v.command == 511 and v.result != 0:
-                log(f"error: the plant refused a control period of {self.sim.period_us} us "
-                    "(it must be a whole number of physics steps)")
+                if self.sim.connected:
+                    # Once the lockstep runs, the handshake is over: a refusal now is not the
+                    # plant's answer to us (it never changes its mind), so it stops nothing.
+                    self.sim.ignored_acks += 1
+                    continue
+                log(f"error: the plant at udp {self.sim.plant_addr[0]}:{self.sim.plant_addr[1]} refused "
+                    f"our handshake (control period {self.sim.period_us} us); its log says why")
                 self.exit_code = EXIT_SIM_LOST
                 self.stop = True
 
     def on_tick(self, time_us: int, now: float) -> None:
         sim = self.sim
+        if time_us == self.last_tick_us:
+            sim.tick_heard(now)
+            sim.send(self.last_act)         # the plant re-sent: answer again, without a new tick
+            return
+        if not self._next_step(time_us, now):
+            return
         if not sim.connected:
             log(f"plant connected; control at {self.args.rate_hz:g} Hz")
         sim.tick_heard(now)
-        if time_us == self.last_tick_us:
-            sim.send(self.last_act)         # the plant re-sent: answer again, without a new tick
-            return
-        if time_us < self.last_tick_us:
-            self.stale_ticks += 1
-            return
         wall = WallFacts(self.gcs.gcs_lost(now), 0.0 if self.arm_wall is None else now - self.arm_wall,
                          self.core.offboard.update_fresh(now))
         if self.autostart is not None:
@@ -106,6 +114,25 @@ class FlightController:
         # everything below happens while the plant integrates the next step
         self.track_arming(now)
         self.gcs.on_tick(now)
+
+    def _next_step(self, time_us: int, now: float) -> bool:
+        """Whether a HIL_SENSOR time is the step the lockstep owes us: one period after the last,
+        or for the first a multiple of the period (0, unless the first was lost and re-sent
+        later). Simulated time cannot jump: anything else (a forged 2^62 us, a stale step) is
+        dropped and counted, so the plant re-sends the step it really is at."""
+        period = self.sim.period_us
+        if self.last_tick_us >= 0:
+            ok = time_us == self.last_tick_us + period
+        else:
+            ok = 0 <= time_us <= FIRST_TICK_MAX_US and time_us % period == 0
+        if not ok:
+            self.stale_ticks += 1
+            if now - self._bad_tick_logged >= BAD_TICK_LOG_INTERVAL_S:
+                self._bad_tick_logged = now
+                want = self.last_tick_us + period if self.last_tick_us >= 0 else 0
+                log(f"dropped HIL_SENSOR for t={time_us} us: expected t={want} us "
+                    f"({self.stale_ticks} dropped so far)")
+        return ok
 
     def track_arming(self, now: float) -> None:
         armed = self.core.commander.armed
@@ -123,10 +150,16 @@ class FlightController:
         gcs_socks = {link.sock: link for link in self.gcs.links}
         socks = [sim.sock] + list(gcs_socks)
         sim_timeout = self.args.sim_timeout
+        connect_timeout = self.args.connect_timeout
+        started = time.monotonic()
         while not self.stop:
             now = time.monotonic()
             if sim.hello_due(now):
                 sim.hello(now)
+            if not sim.connected and connect_timeout and now - started > connect_timeout:
+                log(f"error: no HIL_SENSOR from the plant at udp {sim.plant_addr[0]}:{sim.plant_addr[1]} "
+                    f"in {connect_timeout:g} s: it is not running, or it serves another flight controller")
+                return EXIT_SIM_LOST
             if sim.lost(now, sim_timeout):
                 log(f"error: sim link lost: no HIL_SENSOR for {sim_timeout:g} s "
                     f"(last at t={self.last_tick_us / 1e6:.3f} s)")
@@ -160,7 +193,8 @@ class FlightController:
         c = self.core
         return (f"stopped at t={c.time_us / 1e6:.3f} s after {c.ticks} ticks; armed={c.commander.armed}; "
                 f"bad frames: sim {self.sim.codec.codec.bad_frames}, gcs {self.gcs.codec.bad_frames}; "
-                f"rejected: sim {self.sim.strangers + c.rejected_inputs}, gcs {self.gcs.rejected}; "
+                f"rejected: sim {self.sim.strangers + c.rejected_inputs + self.stale_ticks + self.sim.ignored_acks}, "
+                f"gcs {self.gcs.rejected + self.gcs.codec.refused_signature}; "
                 f"irregular ticks {c.irregular_ticks}")
 
     def close(self) -> None:

@@ -4,6 +4,7 @@ over the plan; this only decides when to commit and start it."""
 from __future__ import annotations
 
 from quadcommon.mission import MissionPlan
+from flightstack import limits
 from flightstack.core import FlightCore
 from flightstack.events import Event, Severity
 
@@ -13,10 +14,14 @@ START_T_S = 1.0
 class Autostart:
     def __init__(self, core: FlightCore, plan: MissionPlan, source: str):
         """Sets the plan's parameters (MIS_TRAJ and its own); raises ValueError naming the file
-        if the vehicle refuses one."""
+        if the vehicle refuses one, or an item outside the limits of flightstack.limits."""
         self.core = core
         self.plan = plan
         self.source = source
+        for seq, item in enumerate(plan.items):
+            bad = limits.mission_item(item, core.geo_home)
+            if bad:
+                raise ValueError(f"{source}: item {seq}: {bad[1]}")
         reg = core.params
         for name, value in {**plan.params, "MIS_TRAJ": plan.mis_traj}.items():
             why = reg.set(name, value)

@@ -32,6 +32,7 @@ class SimPort:
         self.last_hello = -1e9
         self.fast = False                  # the plant runs unpaced: poll rather than sleep
         self.strangers = 0                 # datagrams from anyone but the plant, dropped
+        self.ignored_acks = 0              # handshake answers after the lockstep started, ignored
 
     @property
     def local_port(self) -> int:

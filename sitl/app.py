@@ -10,7 +10,11 @@ the codec (`sitl.simlink`) and the pacing (`sitl.pacing`) stay free of it. Besid
 the link timers here (re-send, flight-controller loss) read the wall clock.
 
 The flight controller is the first sender of an acceptable handshake (a refused one does not
-claim the plant); from then on everything from any other address is dropped. At --speed max the
+claim the plant); from then on everything from any other address is dropped. The claim is a
+lease until the lockstep runs: a claimant that does not answer step 0 within --fc-timeout loses
+it, and the plant waits for a handshake again instead of exiting, so a stranger's handshake
+that arrives first cannot stop the plant or lock the real flight controller out. Once step 0 is
+answered the peers are fixed for good. At --speed max the
 plant polls for each answer for up to SPIN_S, yielding the CPU between polls, instead of going to
 sleep: on this class of machine waking a sleeping process costs more than the flight controller
 needs to answer (measured: 30 to 40 % more simulated time per wall second).
@@ -92,6 +96,10 @@ class _FcLost(Exception):
     pass
 
 
+class _ClaimLapsed(Exception):
+    """The address that handshook did not answer step 0 in time: it was not a flight controller."""
+
+
 class RateLimitedLog:
     """One-line messages on a stream, at most one per kind per interval (wall time); the next
     line of a kind says how many were held back."""
@@ -152,6 +160,7 @@ class PlantProcess:
         self.decoder = Decoder()
         self.dropped = {k: 0 for k in DROP_KINDS}
         self.rejected = {INVALID: 0, "hello": 0}
+        self.lapsed_claims = 0              # handshakes whose sender never answered step 0
         self.retransmits = 0
         self.fc_wait_s = 0.0                # wall time spent waiting for actuator messages
         self.spin_s = SPIN_S if opts.speed is None else 0.0
@@ -245,6 +254,14 @@ class PlantProcess:
                 elif type(item) is Rejected:
                     self._rejected(item, addr)
 
+    def _lapse(self) -> None:
+        """The claimant did not answer step 0: forget it and wait for a handshake again."""
+        self.lapsed_claims += 1
+        self.log.limited("lapsed", f"the flight controller at {_addr(self.fc_addr)} did not answer step 0 "
+                                   f"in {self.opts.fc_timeout_s:g} s; waiting for a handshake again")
+        self.fc_addr = None
+        self.period_us = self.substeps = 0
+
     def _hello(self, hello: Hello, addr) -> None:
         """Answer a handshake; before the lockstep starts an acceptable one makes `addr` the
         flight controller."""
@@ -262,7 +279,11 @@ class PlantProcess:
             self.fc_addr = addr
             self.period_us = int(hello.period_us)
             self.substeps = steps
-            self.log.line(f"flight controller at {_addr(addr)}, control period {self.period_us} us")
+            if self.lapsed_claims == 0:
+                self.log.line(f"flight controller at {_addr(addr)}, control period {self.period_us} us")
+            else:
+                self.log.limited("claim", f"flight controller at {_addr(addr)}, control period "
+                                          f"{self.period_us} us")
 
     # -- lockstep ------------------------------------------------------------------------------
     def _lockstep(self) -> tuple[int, str]:
@@ -278,22 +299,35 @@ class PlantProcess:
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         pacer.start(0.0)
+        datagram = None
         while True:
             t_us = self.steps * period_us
-            state = plant.snapshot()
-            gps = None
-            # HIL_GPS at the first step at or after each 100 ms mark: exactly the multiples of
-            # 100 ms when the control period divides it, and still 10 Hz on average otherwise.
-            if t_us >= next_gps_us:
-                gps = sensors.gps(state)
-                while next_gps_us <= t_us:
-                    next_gps_us += GPS_PERIOD_US
-            truth = sensors.truth(state)
-            datagram = encoder.step(t_us, sensors.inertial(state, truth), truth, gps)
+            if datagram is None:          # (else step 0 again, for the next claimant: same bytes)
+                state = plant.snapshot()
+                gps = None
+                # HIL_GPS at the first step at or after each 100 ms mark: exactly the multiples of
+                # 100 ms when the control period divides it, and still 10 Hz on average otherwise.
+                if t_us >= next_gps_us:
+                    gps = sensors.gps(state)
+                    while next_gps_us <= t_us:
+                        next_gps_us += GPS_PERIOD_US
+                truth = sensors.truth(state)
+                datagram = encoder.step(t_us, sensors.inertial(state, truth), truth, gps)
             t_s = t_us * 1e-6
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
-            cmd = exchange(t_us, datagram)
+            try:
+                cmd = exchange(t_us, datagram)
+            except _ClaimLapsed:
+                self._lapse()
+                self._await_handshake()
+                period_us, substeps = self.period_us, self.substeps
+                self.pacer = pacer = Pacer(self.opts.speed, period_us * 1e-6)
+                self._wall0 = time.monotonic()
+                self._cpu0 = time.process_time()
+                pacer.start(0.0)
+                continue
+            datagram = None
             for _ in range(substeps):
                 status = step(cmd)
             if status is not OK:
@@ -331,7 +365,7 @@ class PlantProcess:
             else:
                 now = after
             if now >= lost_at:
-                raise _FcLost(t_us)
+                raise _FcLost(t_us) if self.steps else _ClaimLapsed()
             if now >= retransmit_at:
                 self._send(datagram, fc)
                 self.retransmits += 1
@@ -439,6 +473,7 @@ class PlantProcess:
             "retransmits": self.retransmits,
             "dropped": dict(self.dropped),
             "rejected": dict(self.rejected),
+            "lapsed_claims": self.lapsed_claims,
         }
 
     def _write_stats(self, code: int, reason: str) -> None:

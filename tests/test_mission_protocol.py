@@ -93,7 +93,7 @@ def test_a_broken_upload_keeps_the_old_mission(pair):
     g._wait_after(n, lambda m: m.seq == 0, "MISSION_REQUEST_INT", 5)
     it = old[0]
     g.mav.mission_item_int_send(1, 1, 0, it.frame, it.command, 1, 1, 0, 0, 0, math.nan, 0, 0, it.z, 0)
-    ack = g._wait_after(n, lambda m: True, "MISSION_ACK", 5)
+    ack = g._wait_after(n, lambda m: True, "MISSION_ACK", 10)   # after SILENCE_TIMEOUT_S (5 s) of silence
     assert ack.type == M.MAV_MISSION_OPERATION_CANCELLED
     assert same(download(g), old)
     # 2. an invalid item half way

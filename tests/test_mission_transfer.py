@@ -1,7 +1,7 @@
 """The mission upload state machine (flightstack/mavlink/mission.py) on a virtual clock: the
-per-item timeout and its 5 retries, patience while the sender keeps answering, the silence
-timeout that discards a stale transfer (so it can never be continued by a later upload), and one
-sender per transfer. The SITL tests (test_mission_protocol.py) fly the same over real UDP."""
+per-item timeout and its retries, patience while the sender keeps answering, the silence
+timeout that discards a stale transfer (so it can never be continued by a later upload), one
+sender per transfer, and uploads over a simulated lossy link. The SITL tests (test_mission_protocol.py) fly the same over real UDP."""
 import math
 
 import pytest
@@ -9,7 +9,7 @@ import pytest
 from flightstack.control.gains import load_preset
 from flightstack.core import FlightCore
 from flightstack.mavlink.codec import mavlink as M
-from flightstack.mavlink.mission import SILENCE_TIMEOUT_S, MissionProtocol
+from flightstack.mavlink.mission import ITEM_TIMEOUT_S, SILENCE_TIMEOUT_S, MissionProtocol
 from flightstack.params import build_registry
 from quadcommon.airframe import load_airframe
 from quadcommon.geodesy import DEFAULT_HOME, Home
@@ -69,15 +69,15 @@ def upload_all(p, addr, n, now=0.0, x=1.0):
         p.handle(item(k, x), None, addr, now)
 
 
-def test_an_unanswered_request_is_sent_5_more_times_then_the_upload_is_cancelled(proto):
+def test_an_unanswered_request_is_re_sent_every_250_ms_until_the_silence_timeout(proto):
     p, out, c = proto
     p.handle(frame(M.MAVLink_mission_count_message(1, 1, 3, 0)), None, A, 0.0)
     t = 0.0
-    while t < 3.0:
+    while t < SILENCE_TIMEOUT_S + 1.0:
         t += 0.01
         p.poll(t)
     requests = out.of("MISSION_REQUEST_INT")
-    assert [r.seq for r in requests] == [0] * 6                  # the first and 5 retries
+    assert [r.seq for r in requests] == [0] * round(SILENCE_TIMEOUT_S / ITEM_TIMEOUT_S)   # 5 s: 20
     acks = out.of("MISSION_ACK")
     assert [a.type for a in acks] == [M.MAV_MISSION_OPERATION_CANCELLED]
     assert c.mission.items == ()
@@ -136,3 +136,43 @@ def test_one_sender_per_transfer(proto):
     p.handle(item(0, x=3.0), None, A, 1.1)
     assert [it.x for it in c.mission.items] == [3.0]
 
+
+
+def lossy_upload(p, out, n, loss, seed, limit_s=900.0):
+    """Upload n items to `p` over a simulated link that loses each message with probability
+    `loss`, both ways (the client answers every request that reaches it, and re-sends its
+    MISSION_COUNT after 1.5 s without a request, as groundstation.missionclient does). Returns
+    (the type of the vehicle's MISSION_ACK, virtual seconds taken)."""
+    import random
+    rng = random.Random(seed)
+    now, seen, last_count, requested = 0.0, 0, 0.0, False
+    p.handle(frame(M.MAVLink_mission_count_message(1, 1, n, 0)), None, A, now)
+    while now < limit_s:
+        new, seen = out.sent[seen:], len(out.sent)
+        for _, m in new:
+            if m.get_type() == "MISSION_ACK":
+                return m.type, now                                # the vehicle's verdict
+            if rng.random() < loss:
+                continue                                          # lost on the way to the client
+            if m.get_type() == "MISSION_REQUEST_INT":
+                requested = True
+                if rng.random() >= loss:                          # the answer gets through
+                    p.handle(item(m.seq), None, A, now)
+        if not requested and now - last_count >= 1.5:
+            last_count = now
+            if rng.random() >= loss:
+                p.handle(frame(M.MAVLink_mission_count_message(1, 1, n, 0)), None, A, now)
+        now += 0.01
+        p.poll(now)
+    return None, now
+
+
+def test_100_items_upload_over_40_percent_loss_each_way(proto):
+    """The red team's case: at 40 % loss a request is answered with probability 0.36, so runs of
+    six unanswered requests (1.5 s, the old limit) end 7 % of the items; the transfer must live
+    while the sender answers at all (SILENCE_TIMEOUT_S of silence)."""
+    p, out, c = proto
+    result, took = lossy_upload(p, out, 100, 0.4, seed=11)
+    assert result == M.MAV_MISSION_ACCEPTED, (result, took)
+    assert len(c.mission.items) == 100
+    assert took < 100 * 0.25 * 4                        # about 0.44 s an item on average

@@ -11,6 +11,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from flightstack.mavlink.signing import SignatureChecker  # noqa: E402
+
 SYSTEM_ID = 1
 AUTOPILOT_COMPONENT = 1
 
@@ -21,14 +23,17 @@ class Codec:
     def __init__(self, system: int = SYSTEM_ID, component: int = AUTOPILOT_COMPONENT):
         self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
         self.mav.robust_parsing = True
+        self._rx = self.mav              # the parsing endpoint (one without a key when signing)
+        self.signatures: SignatureChecker | None = None
         self.bad_frames = 0
+        self.refused_signature = 0       # frames refused by signing (unsigned, forged, replayed)
 
     def encode(self, msg) -> bytes:
         return msg.pack(self.mav)
 
     def decode(self, data: bytes) -> list:
         """Valid messages in one datagram (bad frames counted, partial frames dropped)."""
-        mav = self.mav
+        mav = self._rx
         try:
             msgs = mav.parse_buffer(data) or []
         except Exception:   # pymavlink raises plain exceptions on some malformed headers
@@ -39,9 +44,12 @@ class Codec:
         mav.buf_index = 0
         mav.expected_length = mavlink.HEADER_LEN_V1 + 2
         out = []
+        check = self.signatures
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.bad_frames += 1
+            elif check is not None and not check.accept(m):
+                self.refused_signature += 1
             else:
                 out.append(m)
         return out
@@ -56,3 +64,12 @@ class Codec:
             import time
             # signing timestamps are 10 us units since 2015-01-01
             s.timestamp = int((time.time() - 1420070400) * 1e5)
+            # Frames are judged by SignatureChecker, which verifies before it stores anything;
+            # pymavlink's own check does not (flightstack/mavlink/signing.py). The parser holds no
+            # key, so it decodes signed frames without judging them.
+            self._rx = mavlink.MAVLink(None, srcSystem=self.mav.srcSystem, srcComponent=self.mav.srcComponent)
+            self._rx.robust_parsing = True
+            self.signatures = SignatureChecker(key, s, allow_unsigned)
+        else:
+            self._rx = self.mav
+            self.signatures = None

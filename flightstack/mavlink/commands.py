@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 from quadcommon.frames import yaw_ned_to_enu
+from flightstack import limits
 from flightstack.events import ACCEPTED, Reply, Result
 from flightstack.mavlink.codec import mavlink
 from flightstack.modes import Mode, describe_px4, mode_from_px4
@@ -128,6 +129,9 @@ class CommandHandler:
                 alt = alt + self.gcs.home_amsl()
         else:
             alt = self.core.geo_home.alt_m + st.pos_enu_m[2]
+        why = limits.geodetic(p[4], p[5], alt, self.core.geo_home)
+        if why:
+            return Reply(Result.DENIED, f"Reposition denied: {why}")
         target = self.gcs.local_enu(p[4], p[5], alt)
         yaw = None
         if given(p[3]):
@@ -144,6 +148,9 @@ class CommandHandler:
         p = c.params
         if not (given(p[4]) and given(p[5]) and given(p[6])):
             return Reply(Result.DENIED, "Set home: latitude, longitude and altitude are required")
+        why = limits.geodetic(p[4], p[5], p[6], self.core.geo_home)
+        if why:
+            return Reply(Result.DENIED, f"Set home denied: {why}")
         self.core.commander.set_home(self.gcs.local_enu(p[4], p[5], p[6]))
         return ACCEPTED
 

@@ -3,9 +3,11 @@ ground stations expect (handshake, commands, parameters, missions, FTP refusal, 
 from __future__ import annotations
 
 import math
+import struct
 from typing import Protocol
 
 from quadcommon.frames import ned_to_enu
+from flightstack import limits
 from flightstack.core import FlightCore
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
@@ -21,6 +23,7 @@ HEARTBEAT_FLOOR_S = 1.0          # wall-clock floor: a heartbeat at least this o
 GCS_TYPES = {M.MAV_TYPE_GCS}
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
+ENCODE_LOG_INTERVAL_S = 5.0      # wall time between log lines about one message that cannot be encoded
 
 
 class ParamStorage(Protocol):
@@ -67,6 +70,10 @@ def setpoint_from_message(m):
         return None, "yaw is not finite"
     if fields["pos"] is None and fields["vel"] is None:
         return None, "a position or a velocity is required"
+    why = (fields["pos"] is not None and limits.local(fields["pos"])) \
+        or limits.motion(fields["vel"], fields["acc"], rate)
+    if why:
+        return None, why
     return Setpoint(fields["pos"], fields["vel"], fields["acc"],
                     None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
 
@@ -93,10 +100,37 @@ class GcsServer:
         self._last_sp_warning = -1e9
         self.last_gcs_heartbeat = None      # wall time of the newest GCS heartbeat on any link
         self.now = 0.0
+        self.encode_errors = 0              # messages dropped because a value did not fit
+        self._encode_logged: dict[str, float] = {}
 
     # -- sending -------------------------------------------------------------------------
     def encode(self, msg) -> bytes:
-        return self.codec.encode(msg)
+        """The message's bytes, or b"" (nothing is sent) if a value does not fit its field: an
+        encoding error must never stop the vehicle. Values are bounded where they enter
+        (flightstack.limits); this is the last line, and it says so in the log."""
+        try:
+            return self.codec.encode(msg)
+        except (struct.error, OverflowError, ValueError, TypeError) as exc:
+            self._encode_failed(msg.get_type(), exc)
+            return b""
+
+    def build(self, name: str) -> list:
+        """The messages of stream `name` now; [] if building them failed (as `encode`)."""
+        try:
+            return self.telemetry.build(name)
+        except (OverflowError, ValueError, TypeError, ZeroDivisionError) as exc:
+            self._encode_failed(name, exc)
+            return []
+
+    def _encode_failed(self, name: str, exc: Exception) -> None:
+        self.encode_errors += 1
+        last = self._encode_logged.get(name)
+        if last is not None and self.now - last < ENCODE_LOG_INTERVAL_S:
+            return
+        self._encode_logged[name] = self.now
+        if self.log is not None:
+            self.log(f"dropped {name}: a value does not fit its MAVLink field "
+                     f"({type(exc).__name__}: {exc}); {self.encode_errors} dropped so far")
 
     def broadcast(self, msg) -> None:
         data = self.encode(msg)
@@ -125,7 +159,10 @@ class GcsServer:
     def poll(self, link: Link, now: float) -> None:
         self.now = now
         for data, addr in link.receive(now):
-            for m in self.codec.decode(data):
+            msgs = self.codec.decode(data)
+            if msgs:
+                link.heard(addr, now)           # a valid (signed, with signing on) frame: a peer
+            for m in msgs:
                 try:
                     self.dispatch(m, link, addr, now)
                 except (ValueError, OverflowError) as exc:
@@ -222,12 +259,11 @@ class GcsServer:
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             msgs = [tel.autopilot_version()]
         elif msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            hp = tel.home_position()
-            if hp is None:
+            msgs = self.build("HOME_POSITION")
+            if not msgs:
                 return Reply(Result.TEMPORARILY_REJECTED, "")
-            msgs = [hp]
         elif msg_id in ID_TO_STREAM:
-            msgs = tel.build(ID_TO_STREAM[msg_id])
+            msgs = self.build(ID_TO_STREAM[msg_id])
             if not msgs:
                 return Reply(Result.TEMPORARILY_REJECTED, "")
         else:
@@ -298,7 +334,6 @@ class GcsServer:
         """Streams due at this simulated time, operator events, parameter lists."""
         self.now = now
         t = self.core.time_us * 1e-6
-        tel = self.telemetry
         encoded: dict[str, bytes] = {}      # each stream encoded once per tick, for all links
         for link in self.links:
             if t < link.next_any:
@@ -316,7 +351,7 @@ class GcsServer:
                     due[name] = nd
                     data = encoded.get(name)
                     if data is None:
-                        msgs = tel.build(name)
+                        msgs = self.build(name)
                         data = encoded[name] = b"".join(self.encode(x) for x in msgs) if msgs else b""
                     if data:
                         link.send(data, now)
@@ -326,9 +361,8 @@ class GcsServer:
                     soonest = nd
             link.next_any = soonest - 1e-9
         if self.core.commander.home_version != self._home_sent_version:
-            hp = tel.home_position()
-            if hp is not None:
-                self._home_sent_version = self.core.commander.home_version
+            self._home_sent_version = self.core.commander.home_version
+            for hp in self.build("HOME_POSITION"):
                 self.broadcast(hp)
         for ev in self.core.take_events():
             if type(ev) is Event:

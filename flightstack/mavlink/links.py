@@ -4,6 +4,13 @@
 and 14540); `udpin:HOST:PORT` binds HOST:PORT and waits to be talked to. Either way the link
 also answers whoever talks to it: every peer heard in the last PEER_TIMEOUT_S wall seconds gets
 the link's streams. Wall time is read here, at the process edge, never by the flight core.
+
+A sender becomes a peer only once it has sent a valid MAVLink frame (a correctly signed one when
+signing is on): the GCS server says so with `Link.heard` after decoding. Any datagram used to
+buy 10 s of telemetry, which made the vehicle a reflector (1 byte bought 399 kB) and let
+thousands of senders slow the simulation down. The table holds at most MAX_PEERS; when it is
+full the peer idle longest makes room. A link's configured destination (`udpout`) is not a
+peer: it always gets the streams.
 """
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ import socket
 from dataclasses import dataclass, field
 
 PEER_TIMEOUT_S = 10.0
+MAX_PEERS = 16                 # per link; the oldest idle peer is evicted to make room
 MAX_DATAGRAMS_PER_POLL = 256
 
 
@@ -46,12 +54,52 @@ class Peer:
     last_heartbeat: float = 0.0
 
 
+class PeerTable:
+    """The peers of one link, by address: at most `limit`, each forgotten PEER_TIMEOUT_S after
+    it was last heard."""
+
+    def __init__(self, limit: int = MAX_PEERS):
+        self.limit = limit
+        self._peers: dict[tuple[str, int], Peer] = {}
+        self.evicted = 0
+
+    def __len__(self) -> int:
+        return len(self._peers)
+
+    def __contains__(self, addr) -> bool:
+        return addr in self._peers
+
+    def get(self, addr) -> Peer | None:
+        return self._peers.get(addr)
+
+    def heard(self, addr, now: float) -> Peer:
+        """`addr` sent a valid frame at wall time `now`: it is (still) a peer."""
+        p = self._peers.get(addr)
+        if p is None:
+            self.expire(now)
+            if len(self._peers) >= self.limit:
+                idle = min(self._peers.values(), key=lambda q: q.last_seen)
+                del self._peers[idle.addr]
+                self.evicted += 1
+            p = self._peers[addr] = Peer(addr, now)
+        p.last_seen = now
+        return p
+
+    def expire(self, now: float) -> None:
+        for addr in [a for a, p in self._peers.items() if now - p.last_seen > PEER_TIMEOUT_S]:
+            del self._peers[addr]
+
+    def addresses(self, now: float) -> list[tuple[str, int]]:
+        self.expire(now)
+        return list(self._peers)
+
+
 @dataclass
 class Link:
     url: str
     sock: socket.socket
     dest: tuple[str, int] | None
-    peers: dict = field(default_factory=dict)
+    peers: PeerTable = field(default_factory=PeerTable)
     rates: dict = field(default_factory=dict)        # stream name -> Hz
     next_due: dict = field(default_factory=dict)     # stream name -> simulated time (s)
     next_any: float = 0.0                            # earliest of next_due (s)
@@ -81,18 +129,24 @@ class Link:
 
     def targets(self, now: float) -> list[tuple[str, int]]:
         out = [] if self.dest is None else [self.dest]
-        for addr, p in list(self.peers.items()):
-            if now - p.last_seen > PEER_TIMEOUT_S:
-                del self.peers[addr]
-            elif addr != self.dest:
+        for addr in self.peers.addresses(now):
+            if addr != self.dest:
                 out.append(addr)
         return out
 
+    def heard(self, addr, now: float) -> Peer:
+        """`addr` sent this link a valid MAVLink frame: it gets the link's streams."""
+        return self.peers.heard(addr, now)
+
     def send(self, data: bytes, now: float) -> None:
+        if not data:
+            return            # a message that could not be encoded (GcsServer.encode logged it)
         for addr in self.targets(now):
             self.send_to(addr, data)
 
     def send_to(self, addr, data: bytes) -> None:
+        if not data:
+            return
         try:
             self.sock.sendto(data, addr)
             self.sent += 1
@@ -115,10 +169,6 @@ class Link:
             except OSError:
                 break
             self.received += 1
-            p = self.peers.get(addr)
-            if p is None:
-                p = self.peers[addr] = Peer(addr, now)
-            p.last_seen = now
             out.append((data, addr))
         return out
 

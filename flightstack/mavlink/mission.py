@@ -9,9 +9,15 @@ matching MISSION_ACK error and the old mission stays.
 
 A transfer belongs to one sender (address, system and component) and one count. A request
 unanswered for 250 ms is sent again (MAVLink's per-item timeout); the transfer goes on as long as
-the sender keeps answering, and is discarded (MISSION_ACK OPERATION_CANCELLED) after 1.5 s of its
-silence (the spec's overall timeout), so that a stale transfer can never be continued by a later
-upload. A new MISSION_COUNT from the same sender restarts; one from another sender while a
+the sender keeps answering (any item from it, a duplicate too, counts), and is discarded
+(MISSION_ACK OPERATION_CANCELLED) after SILENCE_TIMEOUT_S of its silence, so that a stale
+transfer can never be continued by a later upload. That is PX4's protocol timeout (5 s,
+mavlink_mission.h), not the spec's 1.5 s client default: at 40 % loss each way a request is
+answered with probability 0.36, six unanswered requests in a row (1.5 s) happen to 7 % of the
+items, and a 100-item upload almost never finished; twenty in a row (5 s) happen to 1 in 10,000.
+The price: a new upload from the same sender whose MISSION_COUNT is lost within 5 s of an
+abandoned one could still answer the old transfer's requests (the dialect has no opaque_id to
+tell them apart). A new MISSION_COUNT from the same sender restarts; one from another sender while a
 transfer is live is DENIED. Duplicates are ignored (the request for the missing item is already
 out); an item that was never requested (a sequence gap) ends the upload with
 MAV_MISSION_INVALID_SEQUENCE. Geofence and rally missions are refused (MAV_MISSION_UNSUPPORTED);
@@ -24,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from quadcommon import mission as mi
+from flightstack import limits
 from flightstack.core import FlightCore
 from flightstack.events import ItemReached, MissionProgress, Severity
 from flightstack.mavlink.codec import mavlink
@@ -32,7 +39,7 @@ from flightstack.modes import Mode
 
 M = mavlink
 ITEM_TIMEOUT_S = 0.25          # MAVLink's per-item timeout: re-request after this
-SILENCE_TIMEOUT_S = 1.5        # MAVLink's overall timeout: a sender silent this long has gone
+SILENCE_TIMEOUT_S = 5.0        # PX4's protocol timeout: a sender silent this long has gone
 
 
 class Sender(Protocol):
@@ -79,7 +86,7 @@ def mission_current(core: FlightCore):
     store = core.mission
     total = store.total if store.items else 65535
     mode = 1 if core.commander.mode == Mode.MISSION else 2
-    return M.MAVLink_mission_current_message(min(store.current, 65535), total, int(store.state), mode)
+    return M.MAVLink_mission_current_message(min(store.current, 65535), min(total, 65535), int(store.state), mode)
 
 
 def event_message(core: FlightCore, ev):
@@ -177,6 +184,10 @@ class MissionProtocol:
         self.done_transfer = None
         self._request(self.transfer, now)
 
+    def _home_up(self) -> float:
+        home = self.core.commander.home
+        return home[2] if home else 0.0
+
     def _request(self, tr: Transfer, now: float) -> None:
         seq = len(tr.items)
         msg = (M.MAVLink_mission_request_int_message if tr.use_int else M.MAVLink_mission_request_message)(
@@ -195,7 +206,8 @@ class MissionProtocol:
             return
         expected = len(tr.items)
         if m.seq < expected:
-            return       # a duplicate (a re-sent or delayed copy): the next request is out already
+            tr.last_heard = now     # the sender is still answering (a re-sent or delayed copy):
+            return                  # the next request is out already
         if m.seq > expected:
             # Never requested: a correct sender only answers requests, even over a link that
             # duplicates and reorders. The upload ends; the previous mission stays.
@@ -205,7 +217,7 @@ class MissionProtocol:
                       "expected; the previous mission is kept")
             return
         item = item_from_int(m) if is_int else item_from_float(m)
-        bad = mi.check_item(item)
+        bad = mi.check_item(item) or limits.mission_item(item, self.core.geo_home, self._home_up())
         if bad is not None:
             code, why = bad
             self.transfer = None

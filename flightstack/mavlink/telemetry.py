@@ -61,7 +61,9 @@ class Telemetry:
 
     @property
     def time_boot_ms(self) -> int:
-        return self.core.time_us // 1000
+        """Simulated ms since boot, modulo 2^32 as MAVLink's uint32 field carries it (and PX4
+        sends it): it wraps after 49.7 days instead of failing to encode."""
+        return (self.core.time_us // 1000) & 0xFFFFFFFF
 
     def build(self, name: str) -> list:
         """Messages of stream `name` now (a list: some streams send several)."""
