@@ -96,7 +96,7 @@ class GcsServer:
         self.log = log
         self._home_sent_version = -1
         self.rejected = 0
-        self._after_ack: list = []          # messages a command asked for, sent after its ACK
+        self._after_ack: list = []          # encoded messages a command asked for, sent after its ACK
         self._last_sp_warning = -1e9
         self.last_gcs_heartbeat = None      # wall time of the newest GCS heartbeat on any link
         self.now = 0.0
@@ -210,8 +210,8 @@ class GcsServer:
         reply = self.commands.handle(c, link, addr)
         # the ACK goes first: a requested message follows it (MAVSDK waits for the ACK)
         self.reply(link, addr, command_ack(c.command, reply.result, c.source[0], c.source[1]))
-        for m in self._after_ack:
-            self.reply(link, addr, m)
+        for data in self._after_ack:
+            link.send_to(addr, data)
         self._after_ack = []
         if reply.reason:
             sev = Severity.CRITICAL if reply.result in (Result.DENIED, Result.TEMPORARILY_REJECTED) \
@@ -268,7 +268,10 @@ class GcsServer:
                 return Reply(Result.TEMPORARILY_REJECTED, "")
         else:
             return Reply(Result.UNSUPPORTED, "")
-        self._after_ack = list(msgs)
+        data = [self.encode(m) for m in msgs]
+        if not all(data):
+            return Reply(Result.FAILED, "")         # a value does not fit (encode logged it)
+        self._after_ack = data
         return ACCEPTED
 
     def set_interval(self, link: Link, msg_id: int, interval_us: float) -> Reply:
