@@ -7,6 +7,7 @@ import os
 import select
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -14,7 +15,7 @@ import time
 import pytest
 
 from flightstack.control.gains import load_preset
-from flightstack.params import build_registry, f32
+from flightstack.params import build_registry
 from groundstation.client import Gcs
 from groundstation.launcher import free_udp_port
 from groundstation.missionclient import MissionError, download, upload
@@ -26,6 +27,10 @@ from tests.sitl_harness import ROOT, LossyProxy, Pair, run_cli
 pytestmark = pytest.mark.slow
 M = mavlink
 LAT, LON, ALT = DEFAULT_HOME
+
+
+def f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
 @pytest.fixture(scope="module")
@@ -164,18 +169,12 @@ def test_an_abandoned_upload_is_discarded_and_never_spliced(rig):
 # -- item 9 ------------------------------------------------------------------------------------
 def test_an_upload_completes_through_40_percent_loss(rig):
     pair, lossy, proxy = rig
+    n = 20          # with the old 1.5 s limit one upload in four got through; now 997 in 1000
     items = [mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0, 0.5, 0, math.nan, float(k), 1.0, -4.0)
-             for k in range(20)]
+             for k in range(n)]
     lossy.wait_heartbeat(20)
-    for attempt in range(2):                              # scripts/fly retries a failed upload too
-        try:
-            upload(lossy, items)
-            break
-        except MissionError as exc:
-            assert exc.result is None, exc                # timeouts only, never a refusal
-    else:
-        pytest.fail("two uploads of 20 items failed at 40 % loss")
-    assert [it.x for it in download(pair.gcs)] == [float(k) for k in range(20)]
+    upload(lossy, items)
+    assert [it.x for it in download(pair.gcs)] == [float(k) for k in range(n)]
     assert proxy.counts["dropped"] > 20
 
 
@@ -221,7 +220,7 @@ def test_a_parameter_set_back_to_its_default_restarts_and_a_stale_tmp_is_removed
 
 
 def test_a_parameter_file_in_a_missing_folder_is_refused_at_start():
-    r = run_cli("-m", "flightstack", "--params", "/no/such/dir/p.yaml", "--connect-timeout", "5", timeout=30)
+    r = run_cli("-m", "flightstack", "--params", "/no/such/dir/p.yaml", timeout=30)
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
