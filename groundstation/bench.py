@@ -140,11 +140,50 @@ def build_parser() -> Parser:
                "UDP and MAVLink with the two real processes (about a minute). Nothing is asserted.")
     p.add_argument("--in-process", action="store_true",
                    help="only the in-process figures (a few seconds; no processes started)")
+    p.add_argument("--lossy", action="store_true",
+                   help="instead: mission uploads of 10, 100 and 500 items through 10, 20 and 40 %% loss, "
+                        "3 of each (groundstation/bench_lossy.py; about 20 minutes)")
+    p.add_argument("--fuzz", action="store_true",
+                   help="instead: the large fuzz campaign, 200,000 hostile frames against a running pair "
+                        "(groundstation/fuzz.py; about a minute)")
     return p
+
+
+def fuzz_campaign(tmp: Path, frames: int = 200_000, seed: int = 1) -> dict:
+    """The large campaign: frames of every message type with hostile values, then the checks of
+    tests/test_fuzz.py (alive, heartbeating, never armed)."""
+    from groundstation import fuzz
+    sitl, gcs, _ = _pair(tmp, "max")
+    try:
+        grams, n = fuzz.build(seed, frames)
+        stats = fuzz.campaign(("127.0.0.1", _gcs_port(tmp, "max", 1)), grams)
+        alive = sitl.died() is None
+        t = gcs.sim_time
+        gcs.wait_for(lambda m: gcs.sim_time > t + 1.0, "HEARTBEAT", timeout=10)
+        return dict(frames=n, wall_s=stats["wall_s"], alive=alive, armed=gcs.armed)
+    finally:
+        gcs.close()
+        sitl.stop()
+
+
+def _gcs_port(tmp: Path, speed: str, index: int) -> int:
+    """The port the flight controller's GCS link `index` sends from (from its start-up line)."""
+    import re
+    text = (tmp / f"sitl-{speed}.log").read_text()
+    return int(re.findall(r"\(from port (\d+)\)", text)[index])
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.lossy:
+        from groundstation import bench_lossy
+        return bench_lossy.main([])
+    if args.fuzz:
+        with tempfile.TemporaryDirectory() as d:
+            f = fuzz_campaign(Path(d))
+        print(f"fuzz campaign: {f['frames']} hostile frames in {f['wall_s']:.1f} s; pair alive: {f['alive']}, "
+              f"armed: {f['armed']}")
+        return 0 if f["alive"] and not f["armed"] else 1
     out = inprocess.report()
     if args.in_process:
         return 0

@@ -48,8 +48,9 @@ def _item_float(seq: int, it: mi.MissionItem, current: int = 0):
 def upload(gcs, items, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, retries: int = RETRIES,
            progress=None) -> None:
     """Upload `items`; returns when the vehicle ACKs ACCEPTED. Re-sends MISSION_COUNT when the
-    vehicle's first request does not come, and answers every request it makes (in any order,
-    repeated or not) with the item it asks for, as the spec's upload sequence has it."""
+    vehicle's first request does not come, answers every request it makes (in any order,
+    repeated or not) with the item it asks for, as the spec's upload sequence has it, and
+    re-sends the last item while the final MISSION_ACK does not come."""
     items = list(items)
     with gcs.lock:
         n = gcs.count
@@ -57,12 +58,20 @@ def upload(gcs, items, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT
     last_activity = time.monotonic()
     attempts = 0
     sent = set()
+    builder = _item_int
+    last_resend = 0.0
     while True:
         try:
             m = _next(gcs, n, ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), 0.1)
         except TimeoutError:
             m = None
         if m is None:
+            now = time.monotonic()
+            if items and len(sent) == len(items) and now - max(last_activity, last_resend) > ITEM_TIMEOUT_S:
+                # Every item is out but the ACK is not here (lost, like any message): send the
+                # last item again; the vehicle answers a repeated last item with its ACK.
+                gcs.mav.send(builder(len(items) - 1, items[-1], 1 if len(items) == 1 else 0))
+                last_resend = now
             if time.monotonic() - last_activity > timeout_s:
                 attempts += 1
                 if attempts > retries:
