@@ -34,6 +34,7 @@ GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAM
 RELATIVE_ALT_FRAMES = {FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 POSITION_FRAMES = GLOBAL_FRAMES | {FRAME_LOCAL_NED}
 
+FLOAT32_MAX = 3.4028234663852886e38
 MAX_ITEMS = 2000              # items a mission holds: the vehicle's limit, for uploads and files alike
 
 # MIS_TRAJ: how items become the reference the controller tracks
@@ -75,6 +76,10 @@ def check_item(item: MissionItem) -> tuple[str, str] | None:
     The names are MAV_MISSION_RESULT enum names without the prefix."""
     if item.command not in SUPPORTED_COMMANDS:
         return "UNSUPPORTED", f"command {item.command} is not supported"
+    for k, v in enumerate((item.param1, item.param2, item.param3, item.param4), start=1):
+        # what a download sends back must fit MISSION_ITEM_INT's float fields (a .plan can say 1e300)
+        if not (math.isnan(v) or abs(v) <= FLOAT32_MAX):
+            return f"INVALID_PARAM{k}", f"param{k} must be NaN or a number that fits a 32-bit float"
     if item.command == DO_CHANGE_SPEED:
         if not (math.isfinite(item.param2) and 0.0 < item.param2 <= 30.0):
             return "INVALID_PARAM2", "DO_CHANGE_SPEED: param2 (speed) must be in (0, 30] m/s"

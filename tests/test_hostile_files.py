@@ -56,6 +56,7 @@ PLAN = {
     "int-5000-digits.plan": (_plan(_ITEM.replace("47.39", "1" + "0" * 5000)), "integer too large"),
     "float-1e400.plan": (_plan(_ITEM.replace("47.39", "1e400")), "finite"),
     "nan.plan": (_plan(_ITEM.replace("47.39", "NaN")), "not valid JSON"),
+    "param-1e300.plan": (_plan(_ITEM.replace("[0,0,0,0,", "[0,0,1e300,0,")), "32-bit float"),   # undownloadable
     "million-items.plan": (_plan(",".join(["{}"] * 1_000_000)), "more than"),   # 2.1 GB before
     "3000-items.plan": (_plan(",".join([_ITEM] * 3000)), "at most 2000"),
     "duplicate.plan": ('{"fileType": "Plan", "fileType": "Plan"}\n', "duplicate key"),
