@@ -311,3 +311,21 @@ def test_every_documented_bound_can_be_set_as_real32():
             assert reg.set(d.name, f32(bound)) is None, d.name       # MOT_IDLE 0.3 was refused
             v = reg.get(d.name)
             assert d.lo <= v <= d.hi and f32(v) == f32(bound), (d.name, bound, v)
+
+
+# -- item 4: the parameter file ----------------------------------------------------------------
+def test_the_parameter_file_comments_only_means_defaults_stale_tmp_and_missing_folder(tmp_path):
+    from flightstack.paramfile import ParamFile
+    from quadcommon.config import ConfigError
+    path = tmp_path / "p.yaml"
+    reg = build_registry(load_preset("iris"), "smc-aladrc")
+    pf = ParamFile(reg, path)
+    assert reg.set("MPC_XY_CRUISE", 3.0) is None and pf.save() is None
+    assert reg.set("MPC_XY_CRUISE", 5.0) is None and pf.save() is None     # back to the default
+    assert "MPC_XY_CRUISE" not in path.read_text() and path.read_text().startswith("#")
+    (tmp_path / "p.yaml.tmp").write_text("MPC_XY_CRUISE: 9\n")           # left by a kill mid-write
+    again = build_registry(load_preset("iris"), "smc-aladrc")
+    ParamFile(again, path)                                               # refused as empty before
+    assert again.get("MPC_XY_CRUISE") == 5.0 and not (tmp_path / "p.yaml.tmp").exists()
+    with pytest.raises(ConfigError, match="folder .*/no/such does not exist"):
+        ParamFile(again, tmp_path / "no" / "such" / "p.yaml")
