@@ -173,7 +173,7 @@ def test_an_upload_completes_through_40_percent_loss(rig):
     items = [mi.MissionItem(mi.NAV_WAYPOINT, mi.FRAME_LOCAL_NED, 0, 0.5, 0, math.nan, float(k), 1.0, -4.0)
              for k in range(n)]
     lossy.wait_heartbeat(20)
-    upload(lossy, items)
+    upload(lossy, items, retries=10)                      # patient with a lost MISSION_COUNT (0.4 each try)
     assert [it.x for it in download(pair.gcs)] == [float(k) for k in range(n)]
     assert proxy.counts["dropped"] > 20
 
