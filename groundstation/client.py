@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import struct
+import socket
 import threading
 import time
 from collections import deque
@@ -34,6 +35,11 @@ class Gcs:
         self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component,
                                                dialect="common")
         self.mav = self.conn.mav
+        port = getattr(self.conn, "port", None)
+        if port is not None:
+            # a flight at full speed bursts faster than a Python reader drains: a 4 MiB buffer
+            # (the kernel may cap it at net.core.rmem_max) keeps bursts from being dropped
+            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         # pymavlink's UDP server socket is not thread-safe: sending iterates the set of peers that
         # the reader thread adds to. One lock around writes and reads of that set keeps the
         # heartbeat thread from dying of "set changed size during iteration".

@@ -10,7 +10,11 @@ the codec (`sitl.simlink`) and the pacing (`sitl.pacing`) stay free of it. Besid
 the link timers here (re-send, flight-controller loss) read the wall clock.
 
 The flight controller is the first sender of an acceptable handshake (a refused one does not
-claim the plant); from then on everything from any other address is dropped. At --speed max the
+claim the plant); from then on everything from any other address is dropped. The claim is a
+lease until the lockstep runs: a claimant that does not answer step 0 within --fc-timeout loses
+it, and the plant waits for a handshake again instead of exiting, so a stranger's handshake
+that arrives first cannot stop the plant or lock the real flight controller out. Once step 0 is
+answered the peers are fixed for good. At --speed max the
 plant polls for each answer for up to SPIN_S, yielding the CPU between polls, instead of going to
 sleep: on this class of machine waking a sleeping process costs more than the flight controller
 needs to answer (measured: 30 to 40 % more simulated time per wall second).
@@ -97,6 +101,10 @@ class _FcLost(Exception):
     pass
 
 
+class _ClaimLapsed(Exception):
+    """The address that handshook did not answer step 0 in time: it was not a flight controller."""
+
+
 class RateLimitedLog:
     """One-line messages on a stream, at most one per kind per interval (wall time); the next
     line of a kind says how many were held back."""
@@ -156,6 +164,7 @@ class PlantProcess:
         self.decoder = Decoder()
         self.dropped = {k: 0 for k in DROP_KINDS}
         self.rejected = {INVALID: 0, "hello": 0}
+        self.lapsed_claims = 0              # handshakes whose sender never answered step 0
         self.retransmits = 0
         self.fc_wait_s = 0.0                # wall time spent waiting for actuator messages
         self.spin_s = SPIN_S if opts.speed is None else 0.0
@@ -253,6 +262,14 @@ class PlantProcess:
                 elif type(item) is Rejected:
                     self._rejected(item, addr)
 
+    def _lapse(self) -> None:
+        """The claimant did not answer step 0: forget it and wait for a handshake again."""
+        self.lapsed_claims += 1
+        self.log.limited("lapsed", f"the flight controller at {_addr(self.fc_addr)} did not answer step 0 "
+                                   f"in {self.opts.fc_timeout_s:g} s; waiting for a handshake again")
+        self.fc_addr = None
+        self.period_us = self.substeps = 0
+
     def _hello(self, hello: Hello, addr) -> None:
         """Answer a handshake; before the lockstep starts an acceptable one makes `addr` the
         flight controller."""
@@ -270,7 +287,11 @@ class PlantProcess:
             self.fc_addr = addr
             self.period_us = int(hello.period_us)
             self.substeps = steps
-            self.log.line(f"flight controller at {_addr(addr)}, control period {self.period_us} us")
+            if self.lapsed_claims == 0:
+                self.log.line(f"flight controller at {_addr(addr)}, control period {self.period_us} us")
+            else:
+                self.log.limited("claim", f"flight controller at {_addr(addr)}, control period "
+                                          f"{self.period_us} us")
 
     def _truth_request(self, req: TruthRequest, addr) -> None:
         """The flight controller's `truth` estimator asks for ground truth in every step."""
@@ -329,23 +350,49 @@ class PlantProcess:
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         pacer.start(0.0)
+        datagram = None
         while True:
             t_us = self.steps * period_us
-            state = plant.snapshot()
-            # The sensor model schedules the fixes (its rate, measured at the first step at or
-            # after each mark, delivered after its delay); at most one is due per step while the
-            # GPS rate is below the control rate, and the newest wins if ever two are.
             t_s = t_us * 1e-6
-            if failures.entries:
-                for f in failures.due(t_s):
-                    self._inject(f)
-            fixes = gps_due(state)
-            gps = fixes[-1] if fixes else None
-            truth = sensors.truth(state)
-            datagram = encoder.step(t_us, sensors.inertial(state, truth), truth if self.truth_to_fc else None, gps)
+            if datagram is None:          # (else step 0 again, for the next claimant: same bytes)
+                state = plant.snapshot()
+                if failures.entries:
+                    for f in failures.due(t_s):
+                        self._inject(f)
+                # The sensor model schedules the fixes (its rate, measured at the first step at or
+                # after each mark, delivered after its delay); at most one is due per step while the
+                # GPS rate is below the control rate, and the newest wins if ever two are.
+                fixes = gps_due(state)
+                gps = fixes[-1] if fixes else None
+                truth = sensors.truth(state)
+                inertial = sensors.inertial(state, truth)
+                with_truth = self.truth_to_fc
+                datagram = encoder.step(t_us, inertial, truth if with_truth else None, gps)
+            elif with_truth != self.truth_to_fc:      # a new claimant wants ground truth, or not
+                with_truth = self.truth_to_fc
+                datagram = encoder.step(t_us, inertial, truth if with_truth else None, gps)
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
-            cmd = exchange(t_us, datagram)
+            try:
+                cmd = exchange(t_us, datagram)
+            except _ClaimLapsed:
+                self._lapse()
+                self._await_handshake()
+                if self.period_us != period_us:       # the new claimant's period: new sensor timing
+                    self.sensors = sensors = Sensors(opts.home, opts.airframe.gravity_m_s2, opts.sensors,
+                                                     opts.seed, opts.gps_warmup_s,
+                                                     imu_period_s=self.period_us * 1e-6,
+                                                     mass_kg=opts.airframe.mass_kg)
+                    gps_due = sensors.gps_due
+                    datagram = None
+                period_us, substeps = self.period_us, self.substeps
+                truth_every = max(1, round(1e6 / self.opts.truth_hz / period_us)) if truth_out else 0
+                self.pacer = pacer = Pacer(self.opts.speed, period_us * 1e-6)
+                self._wall0 = time.monotonic()
+                self._cpu0 = time.process_time()
+                pacer.start(0.0)
+                continue
+            datagram = None
             if truth_every and self.steps % truth_every == 0:
                 # to the observers, while the flight controller computes the next step
                 data = encoder.truth(t_us, truth)
@@ -388,7 +435,7 @@ class PlantProcess:
             else:
                 now = after
             if now >= lost_at:
-                raise _FcLost(t_us)
+                raise _FcLost(t_us) if self.steps else _ClaimLapsed()
             if now >= retransmit_at:
                 self._send(datagram, fc)
                 self.retransmits += 1
@@ -501,6 +548,7 @@ class PlantProcess:
             "truth_to_flight_controller": self.truth_to_fc,
             "dropped": dict(self.dropped),
             "rejected": dict(self.rejected),
+            "lapsed_claims": self.lapsed_claims,
         }
 
     def _write_stats(self, code: int, reason: str) -> None:

@@ -8,7 +8,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from flightstack.mavlink.framing import Signer, restamp  # noqa: E402
-from flightstack.mavlink.links import Link, Peer  # noqa: E402
+from flightstack.mavlink.links import Link  # noqa: E402
 
 
 def _frames():
@@ -59,7 +59,7 @@ def test_each_destination_of_a_link_counts_its_own_frames():
     link = Link.open(f"udpout:127.0.0.1:{a[1]}", {})
     try:
         _, data = _frames()
-        link.peers[b] = Peer(b, 0.0)
+        link.peers.heard(b, 0.0)
         for _ in range(100):
             link.send(data, 0.0)                        # to both
             link.send_to(b, data)                       # a reply to b only

@@ -3,9 +3,11 @@ ground stations expect (handshake, commands, parameters, missions, FTP refusal, 
 from __future__ import annotations
 
 import math
+import struct
 from typing import Protocol
 
 from quadcommon.frames import ned_to_enu
+from flightstack import limits
 from flightstack.core import FlightCore
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
@@ -24,6 +26,7 @@ HEARTBEAT_FLOOR_S = 1.0          # wall-clock floor: a heartbeat at least this o
 GCS_TYPES = {M.MAV_TYPE_GCS}
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
+ENCODE_LOG_INTERVAL_S = 5.0      # wall time between log lines about one message that cannot be encoded
 
 
 class ParamStorage(Protocol):
@@ -72,14 +75,41 @@ class GcsServer:
         self.log = log
         self._home_sent_version = -1
         self.rejected = 0
-        self._after_ack: list = []          # messages a command asked for, sent after its ACK
+        self._after_ack: list = []          # encoded messages a command asked for, sent after its ACK
         self._last_sp_warning = -1e9
         self.last_gcs_heartbeat = None      # wall time of the newest GCS heartbeat on any link
         self.now = 0.0
+        self.encode_errors = 0              # messages dropped because a value did not fit
+        self._encode_logged: dict[str, float] = {}
 
     # -- sending -------------------------------------------------------------------------
     def encode(self, msg) -> bytes:
-        return msg.pack(self._encoder)
+        """The message's bytes, or b"" (nothing is sent) if a value does not fit its field: an
+        encoding error must never stop the vehicle. Values are bounded where they enter
+        (flightstack.limits); this is the last line, and it says so in the log."""
+        try:
+            return msg.pack(self._encoder)
+        except (struct.error, OverflowError, ValueError, TypeError) as exc:
+            self._encode_failed(msg.get_type(), exc)
+            return b""
+
+    def build(self, name: str) -> list:
+        """The messages of stream `name` now; [] if building them failed (as `encode`)."""
+        try:
+            return self.telemetry.build(name)
+        except (OverflowError, ValueError, TypeError, ZeroDivisionError) as exc:
+            self._encode_failed(name, exc)
+            return []
+
+    def _encode_failed(self, name: str, exc: Exception) -> None:
+        self.encode_errors += 1
+        last = self._encode_logged.get(name)
+        if last is not None and self.now - last < ENCODE_LOG_INTERVAL_S:
+            return
+        self._encode_logged[name] = self.now
+        if self.log is not None:
+            self.log(f"dropped {name}: a value does not fit its MAVLink field "
+                     f"({type(exc).__name__}: {exc}); {self.encode_errors} dropped so far")
 
     def broadcast(self, msg) -> None:
         data = self.encode(msg)
@@ -108,7 +138,10 @@ class GcsServer:
     def poll(self, link: Link, now: float) -> None:
         self.now = now
         for data, addr in link.receive(now):
-            for m in self.codec.decode(data):
+            msgs = self.codec.decode(data)
+            if msgs:
+                link.heard(addr, now)           # a valid (signed, with signing on) frame: a peer
+            for m in msgs:
                 try:
                     self.dispatch(m, link, addr, now)
                 except (ValueError, OverflowError) as exc:
@@ -156,8 +189,8 @@ class GcsServer:
         reply = self.commands.handle(c, link, addr)
         # the ACK goes first: a requested message follows it (MAVSDK waits for the ACK)
         self.reply(link, addr, command_ack(c.command, reply.result, c.source[0], c.source[1]))
-        for m in self._after_ack:
-            self.reply(link, addr, m)
+        for data in self._after_ack:
+            link.send_to(addr, data)
         self._after_ack = []
         if reply.reason:
             sev = Severity.CRITICAL if reply.result in (Result.DENIED, Result.TEMPORARILY_REJECTED) \
@@ -205,17 +238,19 @@ class GcsServer:
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             msgs = [tel.autopilot_version()]
         elif msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
-            hp = tel.home_position()
-            if hp is None:
+            msgs = self.build("HOME_POSITION")
+            if not msgs:
                 return Reply(Result.TEMPORARILY_REJECTED, "")
-            msgs = [hp]
         elif msg_id in ID_TO_STREAM:
-            msgs = tel.build(ID_TO_STREAM[msg_id])
+            msgs = self.build(ID_TO_STREAM[msg_id])
             if not msgs:
                 return Reply(Result.TEMPORARILY_REJECTED, "")
         else:
             return Reply(Result.UNSUPPORTED, "")
-        self._after_ack = list(msgs)
+        data = [self.encode(m) for m in msgs]
+        if not all(data):
+            return Reply(Result.FAILED, "")         # a value does not fit (encode logged it)
+        self._after_ack = data
         return ACCEPTED
 
     def set_interval(self, link: Link, msg_id: int, interval_us: float) -> Reply:
@@ -316,7 +351,6 @@ class GcsServer:
         mission progress), parameter lists."""
         self.now = now
         t = self.core.time_us * 1e-6
-        tel = self.telemetry
         armed = self.core.commander.armed
         if armed:
             self._record(True)
@@ -337,7 +371,7 @@ class GcsServer:
                     due[name] = nd
                     data = encoded.get(name)
                     if data is None:
-                        msgs = tel.build(name)
+                        msgs = self.build(name)
                         data = encoded[name] = b"".join(self.encode(x) for x in msgs) if msgs else b""
                     if data:
                         link.send(data, now)
@@ -347,9 +381,8 @@ class GcsServer:
                     soonest = nd
             link.next_any = soonest - 1e-9
         if self.core.commander.home_version != self._home_sent_version:
-            hp = tel.home_position()
-            if hp is not None:
-                self._home_sent_version = self.core.commander.home_version
+            self._home_sent_version = self.core.commander.home_version
+            for hp in self.build("HOME_POSITION"):
                 self.broadcast(hp)
         for ev in events:
             if type(ev) is Event:

@@ -13,7 +13,7 @@ SET_POSITION_TARGET_LOCAL_NED in the frames PX4 accepts:
 
 Yaw is a heading from north in every frame, the yaw rate clockwise-positive. The body frames
 are the level frame that turns with the heading (frames.frd_level_to_ned), as PX4 reads them.
-Masked fields are ignored; used ones must be finite.
+Masked fields are ignored; used ones must be finite and within flightstack.limits.
 
 SET_ATTITUDE_TARGET (MAVSDK's set_attitude, set_attitude_rate) is not flown: its refusal names it.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 from quadcommon.frames import enu_to_ned, frd_level_to_ned, ned_to_enu, yaw_enu_to_ned, yaw_ned_to_enu
+from flightstack import limits
 from flightstack.inputs import VehicleState
 from flightstack.mavlink.codec import mavlink
 from flightstack.offboard import Setpoint
@@ -79,5 +80,8 @@ def setpoint_from_message(m, state: VehicleState | None):
             if fields[name] is not None:
                 fields[name] = frd_level_to_ned(fields[name], heading)
     enu = {k: (None if v is None else ned_to_enu(v)) for k, v in fields.items()}
+    why = (enu["pos"] is not None and limits.local(enu["pos"])) or limits.motion(enu["vel"], enu["acc"], rate)
+    if why:
+        return None, why
     return Setpoint(enu["pos"], enu["vel"], enu["acc"],
                     None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
