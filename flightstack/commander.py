@@ -18,7 +18,8 @@ from flightstack.failsafe import Facts, Failsafes, Situation
 from flightstack.inputs import VehicleState
 from flightstack.modes import Mode
 from flightstack.navigator import (Behaviour, GroundIdle, HoldBehaviour, LandBehaviour,
-                                   RtlBehaviour, Status, TakeoffBehaviour)
+                                   RtlBehaviour, SpeedKind, Speeds, Status, TakeoffBehaviour)
+from flightstack.orbit import OrbitBehaviour, OrbitRequest, plan_orbit
 from flightstack.params import ParamRegistry
 
 FORCE_MAGIC = 21196
@@ -79,6 +80,7 @@ class Commander:
         self._landed_timer = 0.0
         self._last_update_t: float | None = None
         self._takeoff_alt: float | None = None
+        self.speeds: Speeds | None = None   # DO_CHANGE_SPEED in force until the mode changes (None: params)
 
     # -- helpers -------------------------------------------------------------------------
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -118,6 +120,7 @@ class Commander:
     def _enter(self, t: float, state: VehicleState, mode: Mode) -> None:
         """Switch mode and set up its behaviour for the current situation."""
         self.mode = mode
+        self.speeds = None              # a speed change lasts until the mode changes (PX4, MAVLink)
         if not self.armed:
             self.behaviour = None
             return
@@ -178,11 +181,15 @@ class Commander:
         self.behaviour = None
         self._takeoff_alt = None
         self.say(why, Severity.INFO)
-        if self.mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF):
+        if self.mode in (Mode.LAND, Mode.RTL, Mode.TAKEOFF, Mode.ORBIT):
             self.mode = Mode.HOLD      # so that the next arm works without a mode change
         return ACCEPTED
 
     def set_mode(self, t: float, state: VehicleState | None, mode: Mode) -> Reply:
+        if mode == Mode.ORBIT:
+            if self.mode == Mode.ORBIT and self.behaviour is not None:
+                return ACCEPTED
+            return Reply(Result.DENIED, "Orbit is started with MAV_CMD_DO_ORBIT (it needs a centre and a radius)")
         if mode in self.providers:
             why = self.providers[mode].available()
             if why:
@@ -218,9 +225,49 @@ class Commander:
     def reposition(self, t: float, state: VehicleState | None, target, yaw: float | None) -> Reply:
         if not (self.armed and self.flying) or state is None:
             return Reply(Result.TEMPORARILY_REJECTED, "Reposition rejected: not flying")
-        self.mode = Mode.HOLD
-        self.behaviour = HoldBehaviour(t, state, self.p, target=target, yaw=yaw)
+        if self.mode != Mode.HOLD:
+            self.mode = Mode.HOLD
+            self.speeds = None
+        self.behaviour = HoldBehaviour(t, state, self.p, target=target, yaw=yaw, speeds=self.speeds)
         return ACCEPTED
+
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> Reply:
+        """MAV_CMD_DO_CHANGE_SPEED: `v_m_s` for the behaviour in force (None: back to the
+        parameter's value). It lasts until the mode changes: in Hold, the repositions that
+        follow fly at it too."""
+        name = Speeds.PARAMS[kind]
+        if v_m_s is None:
+            v_m_s = self.p.get(name)
+        d = self.p.definition(name)
+        if not (math.isfinite(v_m_s) and d.lo <= v_m_s <= d.hi):
+            return Reply(Result.DENIED, f"Change speed denied: {v_m_s:g} m/s is out of range "
+                                        f"[{d.lo:g}, {d.hi:g}] m/s ({name}'s range)")
+        if not (self.armed and self.flying) or self.behaviour is None:
+            return Reply(Result.TEMPORARILY_REJECTED, "Change speed rejected: not flying")
+        if self.mode == Mode.OFFBOARD:
+            return Reply(Result.DENIED, "Change speed denied: offboard setpoints set the speed")
+        why = self.behaviour.change_speed(t, kind, v_m_s)
+        if why:
+            return Reply(Result.DENIED, f"Change speed denied: {why}")
+        self.speeds = (self.speeds or Speeds.of(self.p)).changed(kind, v_m_s)
+        return ACCEPTED
+
+    def orbit(self, t: float, state: VehicleState | None, req: OrbitRequest) -> Reply:
+        """MAV_CMD_DO_ORBIT: circle a point (orbit.py). While orbiting, what the request leaves
+        out is kept from the orbit being flown, and an orbit on the same circle goes on from
+        where it is."""
+        if not (self.armed and self.flying) or state is None:
+            return Reply(Result.TEMPORARILY_REJECTED, "Orbit rejected: not flying")
+        previous = self.behaviour if self.mode == Mode.ORBIT else None     # an OrbitBehaviour
+        orbit, note = plan_orbit(req, previous.orbit if previous else None, state,
+                                 self.home or state.pos_enu_m, self.p)
+        if orbit is None:
+            return Reply(Result.DENIED, f"Orbit denied: {note}")
+        if self.mode != Mode.ORBIT:
+            self.mode = Mode.ORBIT
+            self.speeds = None
+        self.behaviour = OrbitBehaviour(t, state, self.p, orbit, previous)
+        return Reply(Result.ACCEPTED, note)
 
     # -- the periodic update ------------------------------------------------------------
     def update(self, t: float, state: VehicleState | None, facts: Facts, wall_since_arm_s: float,
@@ -259,6 +306,9 @@ class Commander:
                 self._enter(t, state, Mode.HOLD)
             elif self.mode == Mode.MISSION:
                 self.say("Mission finished, holding", Severity.INFO)
+                self._enter(t, state, Mode.HOLD)
+            elif self.mode == Mode.ORBIT:
+                self.say("Orbit finished, holding", Severity.INFO)
                 self._enter(t, state, Mode.HOLD)
         if alt > AIRBORNE_ALT_M:
             self.took_off = True

@@ -59,7 +59,7 @@ class FlightCore:
         self._battery_dt = 1.0 / BATTERY_HZ
         self.estimator = estimator or TruthEstimator()
         self.mission = MissionStore(params, home)
-        self.offboard = OffboardStore(params)
+        self.offboard = OffboardStore(params, hover_fraction=airframe.hover_thrust_n / airframe.thrust_max_n)
         self.commander = Commander(params, {Mode.MISSION: self.mission, Mode.OFFBOARD: self.offboard})
         self.battery = Battery(params.get("BAT_CAPACITY"), int(params.get("BAT_N_CELLS")))
         self.motor_check = MotorCheck(airframe)

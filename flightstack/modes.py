@@ -2,6 +2,11 @@
 
 HEARTBEAT.custom_mode = main_mode << 16 | sub_mode << 24 (PX4's px4_custom_mode union, little
 endian). Only the modes this vehicle can fly without a manual-control input exist here.
+
+Orbit is PX4's NAVIGATION_STATE_ORBIT, which PX4 reports as main mode POSCTL with sub mode
+PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT (commander's get_px4_custom_mode): QGC names that pair
+"Orbit"; MAVSDK 4's FlightMode has no orbit and shows it as POSCTL. It is entered with
+MAV_CMD_DO_ORBIT, not by a mode change (QGC does not offer it as one either).
 """
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ from enum import Enum
 # PX4 main modes and AUTO sub modes
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
 SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
+SUB_POSCTL_ORBIT = 1                   # POSCTL sub mode
 
 
 class Mode(Enum):
@@ -20,6 +26,7 @@ class Mode(Enum):
     RTL = (MAIN_AUTO, SUB_RTL, "Return")
     MISSION = (MAIN_AUTO, SUB_MISSION, "Mission")
     OFFBOARD = (MAIN_OFFBOARD, 0, "Offboard")
+    ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT, "Orbit")
 
     @property
     def main(self) -> int:

@@ -8,10 +8,15 @@ Each behaviour has
     wants_flight(state) -> bool   whether the motors should start from the ground for it now
     landing, taking_off -> bool   whether it is bringing the vehicle down to land, or up from it
     on_touchdown()                the commander detected a landing while it was flying
+    change_speed(t, kind, v_m_s) -> str | None
+                                  DO_CHANGE_SPEED: fly on with this speed (SpeedKind) at v_m_s;
+                                  a leg in progress is re-planned from the reference now,
+                                  continuous in position and velocity. None if applied, else why not
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 from enum import Enum
 
 from flightstack.control.cascade import Reference
@@ -25,6 +30,42 @@ Vec3 = tuple[float, float, float]
 class Status(Enum):
     RUNNING = "running"
     DONE = "done"
+
+
+class SpeedKind(Enum):
+    """MAV_CMD_DO_CHANGE_SPEED param1 (MAVLink SPEED_TYPE)."""
+    AIRSPEED = 0          # no wind estimate here: flown as ground speed, as PX4's multicopters do
+    GROUNDSPEED = 1
+    CLIMB = 2
+    DESCENT = 3
+
+
+@dataclass(frozen=True)
+class Speeds:
+    """What auto-mode legs are planned with (m/s): horizontal cruise, climb and descent rates."""
+    xy_m_s: float
+    up_m_s: float
+    down_m_s: float
+
+    PARAMS = {SpeedKind.AIRSPEED: "MPC_XY_CRUISE", SpeedKind.GROUNDSPEED: "MPC_XY_CRUISE",
+              SpeedKind.CLIMB: "MPC_Z_VEL_MAX_UP", SpeedKind.DESCENT: "MPC_Z_VEL_MAX_DN"}
+    _FIELDS = {SpeedKind.AIRSPEED: "xy_m_s", SpeedKind.GROUNDSPEED: "xy_m_s", SpeedKind.CLIMB: "up_m_s",
+               SpeedKind.DESCENT: "down_m_s"}
+
+    @classmethod
+    def of(cls, p: ParamRegistry) -> "Speeds":
+        """The parameters' values (the vehicle's defaults)."""
+        return cls(p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"), p.get("MPC_Z_VEL_MAX_DN"))
+
+    def changed(self, kind: SpeedKind, v_m_s: float) -> "Speeds":
+        return replace(self, **{self._FIELDS[kind]: v_m_s})
+
+    def get(self, kind: SpeedKind) -> float:
+        return getattr(self, self._FIELDS[kind])
+
+    def along(self, p0: Vec3, p1: Vec3) -> float:
+        """Cruise speed of a straight leg p0 -> p1 within these limits."""
+        return leg_speed(p0, p1, self.xy_m_s, self.up_m_s, self.down_m_s)
 
 
 class Behaviour:
@@ -54,6 +95,9 @@ class Behaviour:
     def on_touchdown(self) -> None:
         pass
 
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        return f"{self.name} has no leg to fly at another speed"
+
 
 def stopping_point(state: VehicleState, a_max: float) -> Vec3:
     """Where the vehicle stops if it brakes now at a_max (m/s^2)."""
@@ -67,14 +111,20 @@ class HoldBehaviour(Behaviour):
     name = "hold"
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, target: Vec3 | None = None,
-                 yaw: float | None = None):
+                 yaw: float | None = None, speeds: Speeds | None = None):
         self.yaw = state.att_rad[2] if yaw is None else yaw
         if target is None:
             self.traj = Hold(stopping_point(state, p.get("MPC_ACC_HOR")))
         else:
-            v = leg_speed(state.pos_enu_m, target, p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"),
-                          p.get("MPC_Z_VEL_MAX_DN"))
+            v = (speeds or Speeds.of(p)).along(state.pos_enu_m, target)
             self.traj = Leg(state.pos_enu_m, target, t, v, p.get("MPC_ACC_HOR"))
+        self.speeds = speeds or Speeds.of(p)
+
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        """A reposition's leg flies on at the new speed (a hold point has none to change)."""
+        self.speeds = self.speeds.changed(kind, v_m_s)
+        self.traj = self.traj.replanned(t, self.speeds.along(self.traj.sample(t).pos, self.traj.end))
+        return None
 
     @property
     def target(self) -> Vec3:
@@ -103,6 +153,9 @@ class TakeoffBehaviour(Behaviour):
     def taking_off(self) -> bool:
         return True
 
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        return "the takeoff climbs at MPC_TKO_SPEED"
+
 
 class LandBehaviour(Behaviour):
     """Descend at MPC_Z_VEL_MAX_DN, then at MPC_LAND_SPEED below MPC_LAND_ALT1, over the point
@@ -130,6 +183,9 @@ class LandBehaviour(Behaviour):
     def landing(self) -> bool:
         return True
 
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        return "the landing descends at MPC_Z_VEL_MAX_DN and MPC_LAND_SPEED"
+
     def reference(self, t: float) -> Reference:
         traj = self.legs[0] if not self.legs[0].done(t) else self.legs[-1]
         s = traj.sample(t)
@@ -140,7 +196,8 @@ class RtlBehaviour(Behaviour):
     """Return: climb to RTL_RETURN_ALT (if lower), fly home at cruise speed, land there."""
     name = "rtl"
 
-    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, home: Vec3):
+    def __init__(self, t: float, state: VehicleState, p: ParamRegistry, home: Vec3,
+                 speeds: Speeds | None = None):
         self.p = p
         self.home = home
         self.yaw = state.att_rad[2]
@@ -151,12 +208,28 @@ class RtlBehaviour(Behaviour):
             self.land = LandBehaviour(t, state, p, home[2], at=home)
             self.traj = None
             return
+        speeds = self.speeds = speeds or Speeds.of(p)
         a = p.get("MPC_ACC_VERT")
-        self.climb = Leg((x, y, z), (x, y, ret_z), t, p.get("MPC_Z_VEL_MAX_UP"), a)
-        t1 = t + self.climb.duration
-        self.back = Leg((x, y, ret_z), (home[0], home[1], ret_z), t1, p.get("MPC_XY_CRUISE"),
-                        p.get("MPC_ACC_HOR"))
+        self.climb = Leg((x, y, z), (x, y, ret_z), t, speeds.up_m_s, a)
+        self._plan_back(speeds.xy_m_s)
         self.traj = self.climb
+
+    def _plan_back(self, v_xy: float) -> None:
+        """The leg home, from where and when the climb ends."""
+        x, y, ret_z = self.climb.end
+        self.back = Leg((x, y, ret_z), (self.home[0], self.home[1], ret_z), self.climb.t0 + self.climb.duration,
+                        v_xy, self.p.get("MPC_ACC_HOR"))
+
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        if self.land is not None:
+            return "the return is landing"
+        speeds = self.speeds = self.speeds.changed(kind, v_m_s)
+        if not self.climb.done(t):
+            self.climb = self.climb.replanned(t, speeds.up_m_s)
+            self._plan_back(speeds.xy_m_s)
+        else:
+            self.back = self.back.replanned(t, speeds.xy_m_s)
+        return None
 
     def reference(self, t: float) -> Reference:
         if self.land is not None:

@@ -128,6 +128,18 @@ def yaw_ned_to_enu(yaw: float) -> float:
     return wrap_pi(0.5 * math.pi - yaw)
 
 
+def euler_rates(att: Vec3, rates_body: Vec3) -> Vec3:
+    """ZYX Euler-angle rates (roll', pitch', yaw') of body angular rates at attitude
+    att = (roll, pitch, yaw), rad and rad/s, in one frame pair (ENU/FLU or NED/FRD). Singular
+    at pitch = +-90 deg (the cosine is kept away from zero)."""
+    sr, cr = math.sin(att[0]), math.cos(att[0])
+    cp = math.cos(att[1])
+    cp = cp if abs(cp) > 1e-6 else math.copysign(1e-6, cp)
+    tp = math.sin(att[1]) / cp
+    p, q, r = rates_body
+    return (p + (q * sr + r * cr) * tp, q * cr - r * sr, (q * sr + r * cr) / cp)
+
+
 def rates_flu_to_frd(v: Vec3) -> Vec3:
     return flu_to_frd(v)
 

@@ -205,10 +205,15 @@ def test_offboard_rejects_bad_setpoints_and_says_which_message(pair):
     g.wait_text("Offboard setpoint rejected", "frame 0 not supported")
     assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
     g.clear_texts()
-    # MAVSDK's set_attitude: refused, and the mode switch says it was this message
-    g.mav.set_attitude_target_send(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.5)
+    # a bad SET_ATTITUDE_TARGET (thrust above 1, then no unit quaternion): refused, and the
+    # mode switch says it was this message and why
+    g.mav.set_attitude_target_send(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 1.5)
     assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
-    g.wait_text("Offboard is currently not available", "SET_ATTITUDE_TARGET is not supported")
+    g.wait_text("Offboard is currently not available", "SET_ATTITUDE_TARGET: thrust 1.5 is not in [0, 1]")
+    g.clear_texts()
+    g.mav.set_attitude_target_send(0, 1, 1, 0, [0, 0, 0, 0], 0, 0, 0, 0.5)
+    assert g.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED
+    g.wait_text("Offboard is currently not available", "not a unit quaternion")
 
 
 def _send(g: Gcs, frame: int, mask: int, pos=(0, 0, 0), vel=(0, 0, 0), yaw=0.0):

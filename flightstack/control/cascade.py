@@ -15,6 +15,11 @@ ZYX Euler angles, SI units.
 
 Every channel has the one interface of flightstack/control/channels.py; the cascade kind only
 chooses their classes. The paper-literal reproduction is its own class, `LiteralCascade`.
+
+A reference may instead carry an `AttitudeTarget` (offboard SET_ATTITUDE_TARGET): then the
+position loops and the attitude reference are bypassed and the attitude loops track it directly,
+with the collective thrust it gives. The position channels' observers are still fed the realised
+acceleration and their pre-filters follow the measurement, so position control resumes bumplessly.
 """
 from __future__ import annotations
 
@@ -61,12 +66,22 @@ class Measurement(NamedTuple):
     rates_flu_rad_s: tuple[float, float, float]
 
 
+class AttitudeTarget(NamedTuple):
+    """What the attitude loops track when the position loops are bypassed."""
+    att_rad: tuple[float, float, float]          # roll, pitch, yaw (ZYX, ENU/FLU); roll and pitch
+                                                 # are clipped to the tilt limit (MC_TILT_MAX)
+    rate_rad_s: tuple[float, float, float]       # their rates (Euler-angle rates), fed forward
+    thrust: float                                # collective thrust as a fraction of the airframe's
+                                                 # full thrust (4 motors at thrust_max_n), 0..1
+
+
 class Reference(NamedTuple):
     pos_enu_m: tuple[float, float, float]
     vel_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     acc_enu_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_rad: float = 0.0                         # ENU (from east, counter-clockwise)
     yaw_rate_rad_s: float = 0.0
+    attitude: AttitudeTarget | None = None       # given: fly it, bypassing the position loops
 
 
 class Snapshot(NamedTuple):
@@ -107,6 +122,7 @@ class Cascade:
         self._inv_tmax = 1.0 / self.tmax
         self.gains = gains
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
+        self.tilt_max_rad = math.radians(gains.tilt_max_deg)
         self.roll_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff = ReferenceRate(gains.att_ff_tau_s, dt)
         pos_cls, att_cls = _CHANNEL_CLASSES[self.kind]
@@ -133,6 +149,7 @@ class Cascade:
         for ch in self.pos_channels + self.att_channels:
             ch.configure(gains, dt)
         self.attref = AttitudeReference(self.mass, self.g, 4.0 * self.tmax, gains.tilt_max_deg)
+        self.tilt_max_rad = math.radians(gains.tilt_max_deg)
         self.roll_rate_ff.configure(gains.att_ff_tau_s, dt)
         self.pitch_rate_ff.configure(gains.att_ff_tau_s, dt)
 
@@ -182,12 +199,43 @@ class Cascade:
 
     def update(self, m: Measurement, ref: Reference) -> list[float]:
         """One control tick: normalised motor commands (4 floats in 0..1)."""
-        ax, ay, az, u_r, u_p, u_y, f_n, (sr, crl, sp, cpt, sy, cyw) = self._loops(m, ref)
+        if ref.attitude is not None:
+            return self._update_attitude(m, ref.attitude)
+        ax, ay, az, u_r, u_p, u_y, f_n, trig = self._loops(m, ref)
+        return self._mix(f_n, u_r, u_p, u_y, trig, self.attref.limited)
+
+    def _update_attitude(self, m: Measurement, at: AttitudeTarget) -> list[float]:
+        """The attitude loops on an attitude target, with its collective thrust."""
+        mp, mv, up = m.pos_enu_m, m.vel_enu_m_s, self.u_pos
+        for i, ch in enumerate(self.pos_channels):
+            ch.observe(mp[i], mv[i], up[i])
+        lim = self.tilt_max_rad
+        roll_d, pitch_d, yaw_d = at.att_rad
+        limited = not (-lim <= roll_d <= lim and -lim <= pitch_d <= lim)
+        roll_d = -lim if roll_d < -lim else (lim if roll_d > lim else roll_d)
+        pitch_d = -lim if pitch_d < -lim else (lim if pitch_d > lim else pitch_d)
+        self.target_att = (roll_d, pitch_d, yaw_d)
+        self.roll_rate_ff.update(roll_d)           # kept in step, for a bumpless return
+        self.pitch_rate_ff.update(pitch_d)
+        roll, pitch, yaw = m.att_rad
+        trig = (math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw), math.cos(yaw))
+        cr, cp, cy = self.att_channels
+        w, ua, rd, sat = m.rates_flu_rad_s, self.u_att, at.rate_rad_s, self.saturated
+        u_r = cr.update(roll, w[0], ua[0], roll_d, rd[0], 0.0, sat)
+        u_p = cp.update(pitch, w[1], ua[1], pitch_d, rd[1], 0.0, sat)
+        u_y = cy.update(yaw, w[2], ua[2], yaw_d, rd[2], 0.0, sat)
+        thrust = 0.0 if at.thrust < 0.0 else (1.0 if at.thrust > 1.0 else at.thrust)
+        return self._mix(4.0 * self.tmax * thrust, u_r, u_p, u_y, trig, limited)
+
+    def _mix(self, f_n: float, u_r: float, u_p: float, u_y: float, trig, limited: bool) -> list[float]:
+        """Mix the collective thrust (N) and the attitude loops' outputs, and work out what the
+        motors realise for the observers; returns the normalised motor commands."""
+        sr, crl, sp, cpt, sy, cyw = trig
         jx, jy, jz = self.inertia
         mixer = self.mixer
         cmd = mixer.mix(f_n, jx * u_r, jy * u_p, jz * u_y)
         self.thrust_cmd_n = cmd
-        self.saturated = mixer.saturated or self.attref.limited
+        self.saturated = mixer.saturated or limited
         # What the motors will actually deliver over the next interval, for the observers.
         f, tx, ty, tz = mixer.wrench(self.actuators.apply(cmd))
         self.u_att = [tx / jx, ty / jy, tz / jz]

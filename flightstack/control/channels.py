@@ -4,6 +4,9 @@ Every channel is a pure step object (STYLE.md):
 
     Channel(gains, name, dt)              name: x, y, z, roll, pitch or yaw
     update(y, ydot, u_real, r, rd, rdd, saturated) -> u
+    observe(y, ydot, u_real)              a tick on which the channel's output is not used (the
+                                          cascade flies an attitude target): the observer is fed
+                                          as usual and the pre-filter follows the measurement
     reset(y, ydot)
     configure(gains, dt)                  new gains from the next update on, bumpless
     snapshot() -> ChannelSnapshot
@@ -91,6 +94,11 @@ class LadrcChannel:
         self.td.reset(y, ydot)
         self.u = 0.0
 
+    def observe(self, y: float, ydot: float, u_real: float) -> None:
+        self.leso.update(y, u_real, ydot)
+        self.td.reset(y, ydot)
+        self.u = u_real
+
     def update(self, y: float, ydot: float, u_real: float, r: float, rd: float, rdd: float,
                saturated: bool) -> float:
         leso = self.leso
@@ -138,6 +146,12 @@ class SmcAladrcChannel:
         self.surface.s = 0.0
         self.u = 0.0
 
+    def observe(self, y: float, ydot: float, u_real: float) -> None:
+        self.leso.update(y, u_real, ydot)
+        self.td.reset(y, ydot)
+        self.surface.s = 0.0           # no tracking error while the position is not controlled
+        self.u = u_real
+
     def update(self, y: float, ydot: float, u_real: float, r: float, rd: float, rdd: float,
                saturated: bool) -> float:
         leso = self.leso
@@ -178,6 +192,10 @@ class PidChannel:
         self.td.reset(y, ydot)
         self.integ = 0.0
         self.u = 0.0
+
+    def observe(self, y: float, ydot: float, u_real: float) -> None:
+        self.td.reset(y, ydot)         # the integral keeps what it had learnt (a PID has no observer)
+        self.u = u_real
 
     def update(self, y: float, ydot: float, u_real: float, r: float, rd: float, rdd: float,
                saturated: bool) -> float:

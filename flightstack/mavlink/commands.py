@@ -12,11 +12,14 @@ from quadcommon.frames import yaw_ned_to_enu
 from flightstack.events import ACCEPTED, Reply, Result
 from flightstack.mavlink.codec import mavlink
 from flightstack.modes import Mode, describe_px4, mode_from_px4
+from flightstack.navigator import SpeedKind
+from flightstack.orbit import OrbitRequest
 
 M = mavlink
 GLOBAL_FRAMES = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 RELATIVE_FRAMES = {M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+INT32_MAX_DEG = 2147483647 * 1e-7      # COMMAND_INT's "not given" for x and y, after from_int
 
 
 @dataclass
@@ -146,6 +149,51 @@ class CommandHandler:
             return Reply(Result.DENIED, "Set home: latitude, longitude and altitude are required")
         self.core.commander.set_home(self.gcs.local_enu(p[4], p[5], p[6]))
         return ACCEPTED
+
+    def cmd_178(self, c, link, addr):          # MAV_CMD_DO_CHANGE_SPEED
+        kind, v = c.params[0], c.params[1]
+        if not given(kind) or kind not in (0.0, 1.0, 2.0, 3.0):
+            return Reply(Result.DENIED, "Change speed: param1 (speed type) must be 0 airspeed, 1 ground "
+                                        "speed, 2 climb or 3 descent")
+        if not given(v):
+            return Reply(Result.DENIED, "Change speed: param2 (speed, m/s) is required")
+        if v == -1.0:                          # no change (param3, the throttle, has no meaning here)
+            return ACCEPTED
+        return self.core.commander.change_speed(self._t(), SpeedKind(int(kind)), None if v == -2.0 else v)
+
+    def cmd_34(self, c, link, addr):           # MAV_CMD_DO_ORBIT
+        p = c.params
+        st = self.core.state
+        if st is None:
+            return Reply(Result.TEMPORARILY_REJECTED, "Orbit rejected: no state estimate")
+        if c.frame is not None and c.frame not in GLOBAL_FRAMES:
+            return Reply(Result.DENIED, f"Orbit: frame {c.frame} is not supported (use a global frame)")
+
+        def opt(v):                            # NaN and 0 (MAVProxy) mean "not given"
+            return v if given(v) and v != 0.0 else None
+
+        def coord(v):                          # NaN and INT32_MAX (COMMAND_INT) mean "not given"
+            return v if given(v) and abs(v - INT32_MAX_DEG) > 1e-6 else None
+
+        lat, lon, alt = coord(p[4]), coord(p[5]), opt(p[6])
+        if lat == 0.0 and lon == 0.0:          # MAVProxy's zeros
+            lat = lon = None
+        if (lat is None) != (lon is None):
+            return Reply(Result.DENIED, "Orbit: give the centre's latitude and longitude, or neither")
+        if lat is not None and not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return Reply(Result.DENIED, "Orbit: centre latitude/longitude out of range")
+        if alt is not None and c.frame in RELATIVE_FRAMES:
+            alt += self.gcs.home_amsl()
+        z = None if alt is None else alt - self.core.geo_home.alt_m
+        centre = None
+        if lat is not None:
+            centre = self.gcs.local_enu(lat, lon, self.core.geo_home.alt_m)[0:2]
+        yaw = p[2]
+        if given(yaw) and yaw != int(yaw):
+            return Reply(Result.DENIED, f"Orbit: param3 (yaw behaviour) must be a whole number, got {yaw:g}")
+        req = OrbitRequest(opt(p[0]), opt(p[1]), int(yaw) if given(yaw) else None,
+                           p[3] if given(p[3]) else None, centre, z)
+        return self.core.commander.orbit(self._t(), st, req)
 
     # -- missions --------------------------------------------------------------------------
     def cmd_300(self, c, link, addr):          # MAV_CMD_MISSION_START

@@ -14,7 +14,7 @@ from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
 from flightstack.mavlink.logproto import LogProtocol, LogRecorder
 from flightstack.mavlink.mission import MissionProtocol, event_message
-from flightstack.mavlink.offboard_msgs import ATTITUDE_TARGET_REFUSAL, setpoint_from_message
+from flightstack.mavlink.offboard_msgs import attitude_setpoint_from_message, setpoint_from_message
 from flightstack.mavlink.paramproto import ParamProtocol
 from flightstack.mavlink.telemetry import (DEFAULT_RATES, ID_TO_STREAM, Telemetry, command_ack,
                                             statustext)
@@ -248,7 +248,11 @@ class GcsServer:
         self.core.offboard.accept(sp, now, self.core.t)
 
     def on_set_attitude_target(self, m, link, addr, now):
-        self._refuse_setpoint(ATTITUDE_TARGET_REFUSAL, now)
+        sp, why = attitude_setpoint_from_message(m, self.core.state)
+        if why:
+            self._refuse_setpoint(f"SET_ATTITUDE_TARGET: {why}", now)
+            return
+        self.core.offboard.accept(sp, now, self.core.t)
 
     def _refuse_setpoint(self, why: str, now: float) -> None:
         self.rejected += 1

@@ -15,24 +15,30 @@ Yaw is a heading from north in every frame, the yaw rate clockwise-positive. The
 are the level frame that turns with the heading (frames.frd_level_to_ned), as PX4 reads them.
 Masked fields are ignored; used ones must be finite.
 
-SET_ATTITUDE_TARGET (MAVSDK's set_attitude, set_attitude_rate) is not flown: its refusal names it.
+SET_ATTITUDE_TARGET (MAVSDK's set_attitude and set_attitude_rate): the quaternion (NED/FRD,
+w-x-y-z) becomes ENU/FLU Euler angles, body rates FRD become FLU; thrust is PX4's normalised
+collective, 0..1 of full thrust (flightstack/offboard.py). The attitude, the thrust and any rate
+not masked out must be finite; the thrust in [0, 1], rates within MAX_BODY_RATE_RAD_S. A
+setpoint must give an attitude or a body rate, and a thrust (THROTTLE_IGNORE is refused).
 """
 from __future__ import annotations
 
 import math
 
-from quadcommon.frames import enu_to_ned, frd_level_to_ned, ned_to_enu, yaw_enu_to_ned, yaw_ned_to_enu
+from quadcommon.frames import (enu_to_ned, frd_level_to_ned, ned_to_enu, quat_ned_frd_to_enu_flu, quat_to_euler,
+                               yaw_enu_to_ned, yaw_ned_to_enu)
 from flightstack.inputs import VehicleState
 from flightstack.mavlink.codec import mavlink
-from flightstack.offboard import Setpoint
+from flightstack.offboard import AttitudeSetpoint, Setpoint
 
 M = mavlink
 LOCAL_FRAMES = {M.MAV_FRAME_LOCAL_NED: "LOCAL_NED", M.MAV_FRAME_LOCAL_OFFSET_NED: "LOCAL_OFFSET_NED",
                 M.MAV_FRAME_BODY_NED: "BODY_NED", M.MAV_FRAME_BODY_OFFSET_NED: "BODY_OFFSET_NED"}
 _BODY_VEL = {M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED}
 _OFFSET_POS = {M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_OFFSET_NED}
-ATTITUDE_TARGET_REFUSAL = ("SET_ATTITUDE_TARGET is not supported (attitude and thrust are not flown "
-                           "offboard here): stream SET_POSITION_TARGET_LOCAL_NED")
+MAX_BODY_RATE_RAD_S = math.radians(360.0)
+_RATE_BITS = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE, M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+              M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
 
 
 def setpoint_from_message(m, state: VehicleState | None):
@@ -81,3 +87,36 @@ def setpoint_from_message(m, state: VehicleState | None):
     enu = {k: (None if v is None else ned_to_enu(v)) for k, v in fields.items()}
     return Setpoint(enu["pos"], enu["vel"], enu["acc"],
                     None if yaw is None else yaw_ned_to_enu(yaw), None if rate is None else -rate), None
+
+
+def attitude_setpoint_from_message(m, state: VehicleState | None):
+    """(AttitudeSetpoint, None) from SET_ATTITUDE_TARGET, or (None, why)."""
+    if state is None:
+        return None, "no state estimate yet"
+    mask = m.type_mask
+    if mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+        return None, "a thrust is required (THROTTLE_IGNORE is not supported)"
+    thrust = m.thrust
+    if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+        return None, f"thrust {thrust:g} is not in [0, 1]"
+    att = None
+    if not mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+        q = tuple(m.q)
+        n = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
+        if not (0.9 < n < 1.1):
+            return None, "the attitude quaternion is not a unit quaternion"
+        att = quat_to_euler(quat_ned_frd_to_enu_flu(tuple(c / n for c in q)))
+    frd = (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+    rates = []
+    for bit, v in zip(_RATE_BITS, frd):
+        if mask & bit:
+            rates.append(None)
+        elif not (math.isfinite(v) and abs(v) <= MAX_BODY_RATE_RAD_S):
+            return None, f"body rate {v:g} rad/s is not finite or above {MAX_BODY_RATE_RAD_S:.2f} rad/s"
+        else:
+            rates.append(v)
+    if att is None and all(r is None for r in rates):
+        return None, "an attitude or a body rate is required"
+    # FRD -> FLU: roll rate kept, pitch and yaw rates negated
+    flu = (rates[0], None if rates[1] is None else -rates[1], None if rates[2] is None else -rates[2])
+    return AttitudeSetpoint(att, flu, thrust, state.pos_enu_m, state.att_rad), None

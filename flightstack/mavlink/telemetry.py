@@ -13,6 +13,7 @@ from flightstack.core import FlightCore
 from flightstack.events import Result
 from flightstack.mavlink.codec import mavlink
 from flightstack.mavlink.mission import mission_current
+from flightstack.modes import Mode
 
 FW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, official release type
 UID = 0x5A1C_1ADC_0000_0001
@@ -21,6 +22,7 @@ UID = 0x5A1C_1ADC_0000_0001
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
 
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR)
@@ -40,6 +42,7 @@ DEFAULT_RATES = {
     "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0,
     "LOCAL_POSITION_NED": 10.0, "VFR_HUD": 4.0, "BATTERY_STATUS": 0.5, "MISSION_CURRENT": 1.0,
     "POSITION_TARGET_LOCAL_NED": 10.0, "SERVO_OUTPUT_RAW": 5.0, "DEBUG_VECT": 10.0,
+    "ORBIT_EXECUTION_STATUS": 2.0,      # only while orbiting, as PX4
 }
 STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES}
 ID_TO_STREAM = {v: k for k, v in STREAM_IDS.items()}
@@ -232,6 +235,16 @@ class Telemetry:
         pwm = [int(1000 + 1000 * min(max(u, 0.0), 1.0)) if out.armed else 900 for u in out.controls]
         pwm += [0] * 4
         return [mavlink.MAVLink_servo_output_raw_message(self.core.time_us & 0xFFFFFFFF, 0, *pwm)]
+
+    def _orbit_execution_status(self):
+        c = self.core.commander
+        if c.mode != Mode.ORBIT or not c.flying:
+            return []
+        o = c.behaviour.orbit                      # the OrbitBehaviour in force
+        lat, lon, alt = self.core.geo_home.to_global(*enu_to_ned(o.centre))
+        return [mavlink.MAVLink_orbit_execution_status_message(
+            self.core.time_us, o.signed_radius_m, mavlink.MAV_FRAME_GLOBAL, int(round(lat * 1e7)),
+            int(round(lon * 1e7)), alt)]
 
     def _debug_vect(self):
         snap = self.core.cascade.snapshot()

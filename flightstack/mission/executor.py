@@ -26,9 +26,10 @@ from quadcommon import mission as mi
 from flightstack.control.cascade import Reference
 from flightstack.inputs import VehicleState
 from flightstack.mission.spline import TimedSpline
-from flightstack.navigator import Behaviour, LandBehaviour, RtlBehaviour, Status, TakeoffBehaviour
+from flightstack.navigator import (Behaviour, LandBehaviour, RtlBehaviour, SpeedKind, Speeds, Status,
+                                   TakeoffBehaviour)
 from flightstack.params import ParamRegistry
-from flightstack.trajectory import Hold, Leg, leg_speed
+from flightstack.trajectory import Hold, Leg
 
 Vec3 = tuple[float, float, float]
 SETTLE_RADIUS_M = 0.1        # the first timed item counts as reached within this
@@ -42,7 +43,8 @@ class Target:
     hold_s: float
     accept_m: float
     yaw_rad: float | None       # ENU
-    speed: float | None = None  # DO_CHANGE_SPEED
+    speed: float | None = None  # DO_CHANGE_SPEED: m/s (param2) ...
+    speed_kind: SpeedKind = SpeedKind.GROUNDSPEED   # ... of this kind (param1)
 
 
 def to_targets(items, geo_home: Home, home_enu: Vec3) -> list[Target]:
@@ -52,7 +54,8 @@ def to_targets(items, geo_home: Home, home_enu: Vec3) -> list[Target]:
     for seq, it in enumerate(items):
         yaw = None if math.isnan(it.param4) else yaw_ned_to_enu(math.radians(it.param4))
         if it.command == mi.DO_CHANGE_SPEED:
-            out.append(Target(seq, it.command, None, 0.0, 0.0, None, speed=it.param2))
+            kind = SpeedKind(int(it.param1)) if it.param1 in (0.0, 1.0, 2.0, 3.0) else SpeedKind.GROUNDSPEED
+            out.append(Target(seq, it.command, None, 0.0, 0.0, None, speed=it.param2, speed_kind=kind))
             continue
         if it.command == mi.NAV_RETURN_TO_LAUNCH:
             out.append(Target(seq, it.command, None, 0.0, 0.0, None))
@@ -115,7 +118,7 @@ class MissionBehaviour(Behaviour):
         self.ground_z = ground_z
         self.home = home
         self.yaw = state.att_rad[2]
-        self.cruise = p.get("MPC_XY_CRUISE")
+        self.speeds = Speeds.of(p)          # DO_CHANGE_SPEED items and commands change them
         self.reached: list[int] = []
         self.complete = False
         self.current = start_seq
@@ -159,7 +162,7 @@ class MissionBehaviour(Behaviour):
         here = self._here(t, state)
         self.inner = None
         while seq < len(self.targets) and self.targets[seq].command == mi.DO_CHANGE_SPEED:
-            self.cruise = self.targets[seq].speed
+            self.speeds = self.speeds.changed(self.targets[seq].speed_kind, self.targets[seq].speed)
             self._mark(seq)
             seq += 1
         self.current = seq
@@ -196,8 +199,23 @@ class MissionBehaviour(Behaviour):
         self.phase = phase
 
     def _leg(self, t: float, a: Vec3, b: Vec3) -> None:
-        v = leg_speed(a, b, self.cruise, self.p.get("MPC_Z_VEL_MAX_UP"), self.p.get("MPC_Z_VEL_MAX_DN"))
-        self.traj = Leg(a, b, t, v, self.p.get("MPC_ACC_HOR"))
+        self.traj = Leg(a, b, t, self.speeds.along(a, b), self.p.get("MPC_ACC_HOR"))
+
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+        """DO_CHANGE_SPEED as a command: the leg being flown goes on at the new speed from the
+        reference now (continuous in position and velocity), and so do the later legs until a
+        DO_CHANGE_SPEED item changes it (PX4's mission cruise speed). During a takeoff or a
+        landing the speed is kept for the legs after it."""
+        if self.phase is Phase.TIMED:
+            return "a timed mission flies at the times of its items"
+        if self.phase is Phase.RTL:
+            why = self.inner.change_speed(t, kind, v_m_s)
+            if why:
+                return why
+        self.speeds = self.speeds.changed(kind, v_m_s)
+        if self.phase in (Phase.LEG, Phase.TO_LAND, Phase.TO_TIMED):
+            self.traj = self.traj.replanned(t, self.speeds.along(self.traj.sample(t).pos, self.traj.end))
+        return None
 
     def _start_timed(self, t: float) -> None:
         run = self.timed
