@@ -619,6 +619,124 @@ def test_mavsdk_offboard_standard_sequence_from_the_ground_10_times(tmp_path):
     assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
 
 
+async def attitude_cycle(sdk: Sdk, k: int, hover: float) -> float:
+    """MAVSDK's standard offboard sequence with attitude setpoints, from the ground: level at
+    zero thrust, offboard.start(), arm, thrust up (it takes off above the hover thrust), hold
+    10 deg of roll (right on even runs, left on odd ones), level; then Hold and land. Returns
+    the roll MAVSDK saw."""
+    from mavsdk.plugins.offboard import Attitude
+    yaw = (await sdk.telemetry.attitude_euler()).yaw_deg        # hold the heading it has
+    pv = await sdk.telemetry.position_velocity_ned()
+    d0 = pv.position.down_m
+    await sdk.offboard.set_attitude(Attitude(0.0, 0.0, yaw, 0.0))
+    await sdk.offboard.start()
+    await sdk.arm_and_wait()
+    await sdk.offboard.set_attitude(Attitude(0.0, 0.0, yaw, 0.72))
+    await wait_ned(sdk, lambda p: p.position.down_m < d0 - 1.5, 15.0, "climbing through 1.5 m")
+    roll = 10.0 if k % 2 == 0 else -10.0
+    await sdk.offboard.set_attitude(Attitude(roll, 0.0, yaw, hover / math.cos(math.radians(roll))))
+    att = await first(sdk.telemetry.subscribe_attitude_euler(), lambda a: abs(a.roll_deg - roll) < 0.5, 10.0,
+                      f"roll {roll:g} deg")
+    assert abs(math.remainder(att.yaw_deg - yaw, 360.0)) < 2.0 and abs(att.pitch_deg) < 1.0
+    await sdk.offboard.set_attitude(Attitude(0.0, 0.0, yaw, hover))
+    await first(sdk.telemetry.subscribe_attitude_euler(), lambda a: abs(a.roll_deg) < 0.5, 10.0, "level")
+    await sdk.offboard.stop()
+    await sdk.action.land()
+    await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 60.0, "disarmed after landing")
+    return att.roll_deg
+
+
+def test_mavsdk_offboard_attitude_from_the_ground_10_times(tmp_path):
+    """Issue 8's attitude/thrust setpoint: MAVSDK's offboard.set_attitude sequence from the
+    ground, ten times in a row on one vehicle, with no refusal."""
+    from quadcommon.airframe import load_airframe
+    af = load_airframe("iris")
+    hover = af.hover_thrust_n / af.thrust_max_n              # the normalised thrust that hovers
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    rolls = []
+
+    async def flow(sdk: Sdk):
+        await sdk.ready_to_fly()
+        await sdk.param.set_param_float("MPC_LAND_SPEED", 2.0)   # shorter landings, a faster test
+        for k in range(OFFBOARD_RUNS):
+            rolls.append(await attitude_cycle(sdk, k, hover))
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port, timeout=400.0)
+            texts = list(gcs.statustexts)
+            ext = [m.landed_state for m in gcs.messages if m.get_type() == "EXTENDED_SYS_STATE"]
+    finally:
+        gcs.close()
+    assert len(rolls) == OFFBOARD_RUNS
+    assert not [t for t in texts if "rejected" in t or "not available" in t or "denied" in t.lower()], texts
+    assert texts.count("Disarmed after landing") == OFFBOARD_RUNS
+    assert ext.count(2) > 0 and ext[-1] == 1                     # in the air, and on the ground at the end
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+
+
+def test_mavsdk_action_set_current_speed_and_do_orbit(tmp_path):
+    """Action's set_current_speed (DO_CHANGE_SPEED) during a goto, and do_orbit (DO_ORBIT): the
+    vehicle slows down mid-leg, then circles the point it reached; MAVSDK shows the orbit as
+    POSCTL (its FlightMode has no orbit), the heartbeat carries PX4's POSCTL/ORBIT."""
+    from mavsdk.plugins.action import OrbitYawBehavior
+    api_port = free_udp_port()
+    gcs = Gcs("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    north = 40.0 / 111195.0
+    target = (HOME[0] + north, HOME[1])
+    seen = {}
+
+    async def flow(sdk: Sdk):
+        _, home, FlightMode = await sdk.ready_to_fly()
+        await sdk.action.set_takeoff_altitude(3.0)
+        await sdk.arm_and_wait()
+        await sdk.action.takeoff()
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 20.0, "HOLD after takeoff")
+        alt = home.absolute_altitude_m + 4.0
+        await sdk.action.goto_location(target[0], target[1], alt, 0.0)
+        await wait_ned(sdk, lambda p: p.velocity.north_m_s > 4.9, 20.0, "cruising north at 5 m/s")
+        await sdk.action.set_current_speed(2.0)
+        await wait_ned(sdk, lambda p: abs(p.velocity.north_m_s - 2.0) < 0.05, 10.0, "north at 2 m/s")
+        seen["slow"] = await wait_ned(sdk, lambda p: p.position.north_m > 25.0, 20.0, "25 m north")
+        await first(sdk.telemetry.subscribe_position(),
+                    lambda p: horizontal_m(p.latitude_deg, p.longitude_deg, *target) < 0.3, 30.0, "at the target")
+        await sdk.action.do_orbit(5.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, target[0], target[1], alt)
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.POSCTL, 10.0, "orbit (POSCTL)")
+        await first(sdk.telemetry.subscribe_position(),
+                    lambda p: abs(horizontal_m(p.latitude_deg, p.longitude_deg, *target) - 5.0) < 0.1, 30.0,
+                    "on the circle")
+        await wait_ned(sdk, lambda p: abs(math.hypot(p.velocity.north_m_s, p.velocity.east_m_s) - 2.0) < 0.05,
+                       30.0, "orbiting at 2 m/s")
+        track = []
+        await first(sdk.telemetry.subscribe_position(),
+                    lambda p: track.append(horizontal_m(p.latitude_deg, p.longitude_deg, *target)) or len(track) > 60,
+                    30.0, "60 positions on the circle")
+        seen["radius"] = track
+        await sdk.action.hold()
+        await first(sdk.telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10.0, "HOLD")
+        await sdk.action.land()
+        await first(sdk.telemetry.subscribe_armed(), lambda a: not a, 60.0, "disarmed after landing")
+
+    try:
+        with sitl_pair(tmp_path, gcs_port, api_port):
+            gcs.wait_heartbeat(10.0)
+            problems = run_mavsdk(flow, api_port, timeout=120.0)
+            with gcs.lock:
+                modes = {m.custom_mode for m in gcs.messages if m.get_type() == "HEARTBEAT"}
+                orbit = [m for m in gcs.messages if m.get_type() == "ORBIT_EXECUTION_STATUS"]
+    finally:
+        gcs.close()
+    assert not problems, "MAVSDK warned:\n" + "\n".join(problems)
+    assert abs(seen["slow"].velocity.north_m_s - 2.0) < 0.05        # measured: 13 mm/s
+    assert (3 << 16) | (1 << 24) in modes and orbit and orbit[0].radius == pytest.approx(5.0)
+    # MAVSDK's own positions (the EKF's estimate, 1e-7 deg); measured: 30 mm at most
+    assert max(abs(r - 5.0) for r in seen["radius"]) < 0.09
+
+
 def test_mavsdk_typed_parameters_and_log_download(tmp_path):
     """Item 5 (typed parameters through MAVSDK's typed API) and item 6 (its log_files plugin):
     no logs before the first flight, one after it, downloaded completely and read by pymavlink."""

@@ -182,7 +182,10 @@ class CommandHandler:
             return Reply(Result.DENIED, "Orbit: give the centre's latitude and longitude, or neither")
         if lat is not None and not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return Reply(Result.DENIED, "Orbit: centre latitude/longitude out of range")
-        if alt is not None and c.frame in RELATIVE_FRAMES:
+        if alt is not None and c.frame in RELATIVE_FRAMES and alt < self.gcs.home_amsl():
+            # relative to home, as the frame says; at or above the home's AMSL altitude it is
+            # AMSL: MAVSDK's do_orbit sends an AMSL altitude in MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            # which PX4 reads as AMSL whatever the frame
             alt += self.gcs.home_amsl()
         z = None if alt is None else alt - self.core.geo_home.alt_m
         centre = None
