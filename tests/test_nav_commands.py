@@ -283,6 +283,29 @@ def test_a_speed_set_in_hold_applies_to_the_next_reposition_until_the_mode_chang
     assert c.behaviour.traj.v == pytest.approx(5.0)
 
 
+def test_change_speed_in_return_re_plans_its_climb_and_its_leg_home():
+    v, c = airborne(3.0)
+    v.params.set("RTL_RETURN_ALT", 10.0)
+    assert c.reposition(v.t, v.core.state, (25.0, 0.0, 3.0), None).ok
+    v.run_for(12.0)
+    assert c.set_mode(v.t, v.core.state, Mode.RTL).ok
+    v.run_for(1.5)                                              # climbing at MPC_Z_VEL_MAX_UP (3 m/s)
+    before = c.reference(v.t)
+    assert before.vel_enu_m_s[2] == pytest.approx(3.0)
+    assert c.change_speed(v.t, SpeedKind.CLIMB, 1.0).ok
+    after = c.reference(v.t)
+    assert math.dist(before.pos_enu_m, after.pos_enu_m) < 1e-9 and math.dist(before.vel_enu_m_s, after.vel_enu_m_s) < 1e-9
+    v.run_for(2.0)
+    assert c.reference(v.t).vel_enu_m_s[2] == pytest.approx(1.0)
+    assert v.run_for(20.0, until=lambda v: c.reference(v.t).vel_enu_m_s[0] < -4.99)   # on the leg home
+    assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, 2.0).ok
+    v.run_for(3.0)
+    assert c.reference(v.t).vel_enu_m_s[0] == pytest.approx(-2.0)
+    assert math.hypot(v.plant.s[3], v.plant.s[4]) == pytest.approx(2.0, abs=0.03)   # measured: 12 mm/s off, settling
+    assert v.run_for(60.0, until=lambda v: not c.armed)         # and it lands at home
+    assert math.hypot(v.pos[0], v.pos[1]) < 0.3
+
+
 ORBIT_CASES = {  # yaw behaviour, radius (sign: direction): bands (radius RMS m, yaw error deg, RMS or max)
     (0, 5.0): (0.0025, 0.11),        # measured: 0.89 mm, yaw RMS 0.037 deg
     (1, -5.0): (0.0008, 0.1),        # 0.27 mm, yaw max 0.035 deg
