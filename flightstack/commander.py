@@ -232,24 +232,20 @@ class Commander:
         return ACCEPTED
 
     def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> Reply:
-        """MAV_CMD_DO_CHANGE_SPEED: `v_m_s` for the behaviour in force (None: back to the
-        parameter's value). It lasts until the mode changes: in Hold, the repositions that
-        follow fly at it too."""
+        """MAV_CMD_DO_CHANGE_SPEED: `v_m_s` for the behaviour in force (None: back to its
+        default, the parameter's value for legs). It lasts until the mode changes: in Hold, the
+        repositions that follow fly at it too."""
         name = Speeds.PARAMS[kind]
-        if v_m_s is None:
-            v_m_s = self.p.get(name)
         d = self.p.definition(name)
-        if not (math.isfinite(v_m_s) and d.lo <= v_m_s <= d.hi):
+        if v_m_s is not None and not (math.isfinite(v_m_s) and d.lo <= v_m_s <= d.hi):
             return Reply(Result.DENIED, f"Change speed denied: {v_m_s:g} m/s is out of range "
                                         f"[{d.lo:g}, {d.hi:g}] m/s ({name}'s range)")
         if not (self.armed and self.flying) or self.behaviour is None:
             return Reply(Result.TEMPORARILY_REJECTED, "Change speed rejected: not flying")
-        if self.mode == Mode.OFFBOARD:
-            return Reply(Result.DENIED, "Change speed denied: offboard setpoints set the speed")
         why = self.behaviour.change_speed(t, kind, v_m_s)
         if why:
             return Reply(Result.DENIED, f"Change speed denied: {why}")
-        self.speeds = (self.speeds or Speeds.of(self.p)).changed(kind, v_m_s)
+        self.speeds = (self.speeds or Speeds.of(self.p)).changed(kind, v_m_s, self.p)
         return ACCEPTED
 
     def orbit(self, t: float, state: VehicleState | None, req: OrbitRequest) -> Reply:

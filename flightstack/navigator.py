@@ -9,9 +9,10 @@ Each behaviour has
     landing, taking_off -> bool   whether it is bringing the vehicle down to land, or up from it
     on_touchdown()                the commander detected a landing while it was flying
     change_speed(t, kind, v_m_s) -> str | None
-                                  DO_CHANGE_SPEED: fly on with this speed (SpeedKind) at v_m_s;
-                                  a leg in progress is re-planned from the reference now,
-                                  continuous in position and velocity. None if applied, else why not
+                                  DO_CHANGE_SPEED: fly on with this speed (SpeedKind) at v_m_s
+                                  (None: the behaviour's default); a leg in progress is re-planned
+                                  from the reference now, continuous in position and velocity.
+                                  None if applied, else why not
 """
 from __future__ import annotations
 
@@ -57,11 +58,9 @@ class Speeds:
         """The parameters' values (the vehicle's defaults)."""
         return cls(p.get("MPC_XY_CRUISE"), p.get("MPC_Z_VEL_MAX_UP"), p.get("MPC_Z_VEL_MAX_DN"))
 
-    def changed(self, kind: SpeedKind, v_m_s: float) -> "Speeds":
-        return replace(self, **{self._FIELDS[kind]: v_m_s})
-
-    def get(self, kind: SpeedKind) -> float:
-        return getattr(self, self._FIELDS[kind])
+    def changed(self, kind: SpeedKind, v_m_s: float | None, p: ParamRegistry) -> "Speeds":
+        """With one speed changed (None: back to its parameter)."""
+        return replace(self, **{self._FIELDS[kind]: p.get(self.PARAMS[kind]) if v_m_s is None else v_m_s})
 
     def along(self, p0: Vec3, p1: Vec3) -> float:
         """Cruise speed of a straight leg p0 -> p1 within these limits."""
@@ -95,7 +94,7 @@ class Behaviour:
     def on_touchdown(self) -> None:
         pass
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         return f"{self.name} has no leg to fly at another speed"
 
 
@@ -112,6 +111,7 @@ class HoldBehaviour(Behaviour):
 
     def __init__(self, t: float, state: VehicleState, p: ParamRegistry, target: Vec3 | None = None,
                  yaw: float | None = None, speeds: Speeds | None = None):
+        self.p = p
         self.yaw = state.att_rad[2] if yaw is None else yaw
         if target is None:
             self.traj = Hold(stopping_point(state, p.get("MPC_ACC_HOR")))
@@ -120,9 +120,9 @@ class HoldBehaviour(Behaviour):
             self.traj = Leg(state.pos_enu_m, target, t, v, p.get("MPC_ACC_HOR"))
         self.speeds = speeds or Speeds.of(p)
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         """A reposition's leg flies on at the new speed (a hold point has none to change)."""
-        self.speeds = self.speeds.changed(kind, v_m_s)
+        self.speeds = self.speeds.changed(kind, v_m_s, self.p)
         self.traj = self.traj.replanned(t, self.speeds.along(self.traj.sample(t).pos, self.traj.end))
         return None
 
@@ -153,7 +153,7 @@ class TakeoffBehaviour(Behaviour):
     def taking_off(self) -> bool:
         return True
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         return "the takeoff climbs at MPC_TKO_SPEED"
 
 
@@ -183,7 +183,7 @@ class LandBehaviour(Behaviour):
     def landing(self) -> bool:
         return True
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         return "the landing descends at MPC_Z_VEL_MAX_DN and MPC_LAND_SPEED"
 
     def reference(self, t: float) -> Reference:
@@ -220,10 +220,10 @@ class RtlBehaviour(Behaviour):
         self.back = Leg((x, y, ret_z), (self.home[0], self.home[1], ret_z), self.climb.t0 + self.climb.duration,
                         v_xy, self.p.get("MPC_ACC_HOR"))
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         if self.land is not None:
             return "the return is landing"
-        speeds = self.speeds = self.speeds.changed(kind, v_m_s)
+        speeds = self.speeds = self.speeds.changed(kind, v_m_s, self.p)
         if not self.climb.done(t):
             self.climb = self.climb.replanned(t, speeds.up_m_s)
             self._plan_back(speeds.xy_m_s)

@@ -226,5 +226,5 @@ class OffboardBehaviour(Behaviour):
         sp = self.store.setpoint
         return sp is not None and sp.wants_flight(state, self.store.hover_fraction)
 
-    def change_speed(self, t: float, kind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind, v_m_s: float | None) -> str | None:
         return "offboard setpoints set the speed"

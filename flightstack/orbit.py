@@ -226,11 +226,13 @@ class OrbitBehaviour(Behaviour):
     def update(self, t: float, state: VehicleState) -> Status:
         return Status.DONE if t - self.t_circle >= self.arc.duration else Status.RUNNING
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
-        """A ground or air speed changes the orbit's speed (within its cap), bumplessly."""
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
+        """A ground or air speed changes the orbit's speed (within its cap; None: the default
+        orbit speed), bumplessly."""
         if kind in (SpeedKind.CLIMB, SpeedKind.DESCENT):
             return "the orbit holds its altitude"
-        v = min(v_m_s, speed_cap(self.orbit.radius_m, self.p.get("MPC_ACC_HOR")))
+        v = DEFAULT_SPEED_M_S if v_m_s is None else v_m_s
+        v = min(v, speed_cap(self.orbit.radius_m, self.p.get("MPC_ACC_HOR")))
         if self.entry is not None and t < self.t_circle:
             self.orbit = replace(self.orbit, speed_m_s=v)
             self.arc = Profile(self.orbit.angle_rad * self.orbit.radius_m, v, self.a_t)

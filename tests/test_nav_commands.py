@@ -278,6 +278,12 @@ def test_a_speed_set_in_hold_applies_to_the_next_reposition_until_the_mode_chang
     assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, 1.5).ok
     assert c.reposition(v.t, v.core.state, (20.0, 0.0, 4.0), None).ok
     assert c.behaviour.traj.v == pytest.approx(1.5)
+    v.run_for(3.0)
+    assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, None).ok         # -2: back to MPC_XY_CRUISE
+    assert c.behaviour.traj.v == pytest.approx(5.0)
+    assert c.reposition(v.t, v.core.state, (-30.0, 0.0, 4.0), None).ok
+    assert c.behaviour.traj.v == pytest.approx(5.0)
+    assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, 1.5).ok
     assert c.set_mode(v.t, v.core.state, Mode.HOLD).ok                  # a mode change resets it
     assert c.reposition(v.t, v.core.state, (20.0, 0.0, 4.0), None).ok
     assert c.behaviour.traj.v == pytest.approx(5.0)
@@ -343,9 +349,10 @@ def test_an_orbit_of_5_m_at_2_m_s_is_flown_within_a_band(yaw, radius):
     assert (math.sqrt(np.mean(np.square(ye))) if yaw != 1 else ye.max()) < yaw_band, ye.max()
     assert np.abs(np.subtract(speed, 2.0)).max() < 0.007            # measured: 2.4 mm/s
     assert all((w < 0) == cw for w in spin)                         # the direction asked
-    # a ground speed change goes on from where the orbit is, bumplessly
+    # a ground speed change (here -2, back to the default orbit speed, 1 m/s) goes on from where
+    # the orbit is, bumplessly
     ref0 = v.core.reference
-    assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, 1.0).ok
+    assert c.change_speed(v.t, SpeedKind.GROUNDSPEED, None).ok
     ref1 = c.reference(v.t)
     assert math.dist(ref0.pos_enu_m, ref1.pos_enu_m) < 0.005 and math.dist(ref0.vel_enu_m_s, ref1.vel_enu_m_s) < 0.005
     v.run_for(4.0)

@@ -162,7 +162,7 @@ class MissionBehaviour(Behaviour):
         here = self._here(t, state)
         self.inner = None
         while seq < len(self.targets) and self.targets[seq].command == mi.DO_CHANGE_SPEED:
-            self.speeds = self.speeds.changed(self.targets[seq].speed_kind, self.targets[seq].speed)
+            self.speeds = self.speeds.changed(self.targets[seq].speed_kind, self.targets[seq].speed, self.p)
             self._mark(seq)
             seq += 1
         self.current = seq
@@ -201,7 +201,7 @@ class MissionBehaviour(Behaviour):
     def _leg(self, t: float, a: Vec3, b: Vec3) -> None:
         self.traj = Leg(a, b, t, self.speeds.along(a, b), self.p.get("MPC_ACC_HOR"))
 
-    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float) -> str | None:
+    def change_speed(self, t: float, kind: SpeedKind, v_m_s: float | None) -> str | None:
         """DO_CHANGE_SPEED as a command: the leg being flown goes on at the new speed from the
         reference now (continuous in position and velocity), and so do the later legs until a
         DO_CHANGE_SPEED item changes it (PX4's mission cruise speed). During a takeoff or a
@@ -212,7 +212,7 @@ class MissionBehaviour(Behaviour):
             why = self.inner.change_speed(t, kind, v_m_s)
             if why:
                 return why
-        self.speeds = self.speeds.changed(kind, v_m_s)
+        self.speeds = self.speeds.changed(kind, v_m_s, self.p)
         if self.phase in (Phase.LEG, Phase.TO_LAND, Phase.TO_TIMED):
             self.traj = self.traj.replanned(t, self.speeds.along(self.traj.sample(t).pos, self.traj.end))
         return None
