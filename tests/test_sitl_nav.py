@@ -23,9 +23,9 @@ def test_do_orbit_as_command_int_flies_the_circle_and_ends_in_hold(pair):
     takeoff_and_wait(g, 4.0)
     geo = Home(*DEFAULT_HOME)
     n0, e0, _ = pair.true_ned()
-    centre_ned = (n0 + 3.0, e0 - 2.0)
-    lat, lon, _ = geo.to_global(centre_ned[0], centre_ned[1], 0.0)
+    lat, lon, _ = geo.to_global(n0 + 3.0, e0 - 2.0, 0.0)
     x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
+    centre_ned = geo.to_local(x * 1e-7, y * 1e-7, DEFAULT_HOME[2])[0:2]     # as the vehicle gets it (1e-7 deg)
     rel = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     # bounded at the edge: refusals say why
     assert g.command_int(34, rel, [5.0, 2.0, 4.0, 0.0], x, y, 5.0) == M.MAV_RESULT_DENIED
@@ -40,7 +40,8 @@ def test_do_orbit_as_command_int_flies_the_circle_and_ends_in_hold(pair):
     assert abs(st.x - x) <= 1 and abs(st.y - y) <= 1
     assert st.z == pytest.approx(DEFAULT_HOME[2] + 5.0, abs=0.05)
     # on the circle at speed (the reference the vehicle reports), then 8 s of it against the truth
-    ptn = g.wait_for(lambda m: abs(math.hypot(m.vx, m.vy) - 2.0) < 1e-3, "POSITION_TARGET_LOCAL_NED", timeout=60)
+    ptn = g.wait_for(lambda m: abs(math.hypot(m.x - centre_ned[0], m.y - centre_ned[1]) - 5.0) < 1e-2
+                     and abs(math.hypot(m.vx, m.vy) - 2.0) < 1e-3, "POSITION_TARGET_LOCAL_NED", timeout=60)
     t0 = ptn.time_boot_ms * 1e-3 + 1.0
     g.wait_sim(9.0)
     truth = pair.truth.between(t0, t0 + 8.0)
