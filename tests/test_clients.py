@@ -660,6 +660,10 @@ def test_mavsdk_offboard_attitude_from_the_ground_10_times(tmp_path):
     async def flow(sdk: Sdk):
         await sdk.ready_to_fly()
         await sdk.param.set_param_float("MPC_LAND_SPEED", 2.0)   # shorter landings, a faster test
+        # attitude at 5 Hz of simulated time, not 20: at --speed max on a busy machine the Python
+        # subscriber cannot keep up with 200+ a second (MAVSDK drops callbacks, and says so)
+        await sdk.telemetry.set_rate_attitude_euler(5.0)
+        await sdk.telemetry.set_rate_attitude_quaternion(5.0)
         for k in range(OFFBOARD_RUNS):
             rolls.append(await attitude_cycle(sdk, k, hover))
 

@@ -137,10 +137,13 @@ def test_an_orbit_of_an_angle_ends_at_rest_and_is_done():
 
 def test_orbit_bounds_and_defaults():
     ok = OrbitRequest(5.0, 2.0, 0, None, (0.0, 0.0), 5.0)
-    bad = {"radius": OrbitRequest(0.5, 2.0, 0, None, None, None), "radius max": OrbitRequest(2000.0, 2.0, 0, None, None, None),
-           "speed": OrbitRequest(5.0, 11.0, 0, None, None, None), "speed sign": OrbitRequest(5.0, -1.0, 0, None, None, None),
+    bad = {"radius": OrbitRequest(0.5, 2.0, 0, None, None, None),
+           "radius max": OrbitRequest(2000.0, 2.0, 0, None, None, None),
+           "speed": OrbitRequest(5.0, 11.0, 0, None, None, None),
+           "speed sign": OrbitRequest(5.0, -1.0, 0, None, None, None),
            "yaw 2": OrbitRequest(5.0, 2.0, 2, None, None, None), "yaw 4": OrbitRequest(5.0, 2.0, 4, None, None, None),
-           "yaw 9": OrbitRequest(5.0, 2.0, 9, None, None, None), "far": OrbitRequest(5.0, 2.0, 0, None, (20000.0, 0.0), None),
+           "yaw 9": OrbitRequest(5.0, 2.0, 9, None, None, None),
+           "far": OrbitRequest(5.0, 2.0, 0, None, (20000.0, 0.0), None),
            "low": OrbitRequest(5.0, 2.0, 0, None, None, 0.5), "high": OrbitRequest(5.0, 2.0, 0, None, None, 600.0),
            "angle": OrbitRequest(5.0, 2.0, 0, -1.0, None, None)}
     for name, req in bad.items():
@@ -300,7 +303,8 @@ def test_change_speed_in_return_re_plans_its_climb_and_its_leg_home():
     assert before.vel_enu_m_s[2] == pytest.approx(3.0)
     assert c.change_speed(v.t, SpeedKind.CLIMB, 1.0).ok
     after = c.reference(v.t)
-    assert math.dist(before.pos_enu_m, after.pos_enu_m) < 1e-9 and math.dist(before.vel_enu_m_s, after.vel_enu_m_s) < 1e-9
+    assert math.dist(before.pos_enu_m, after.pos_enu_m) < 1e-9
+    assert math.dist(before.vel_enu_m_s, after.vel_enu_m_s) < 1e-9
     v.run_for(2.0)
     assert c.reference(v.t).vel_enu_m_s[2] == pytest.approx(1.0)
     assert v.run_for(20.0, until=lambda v: c.reference(v.t).vel_enu_m_s[0] < -4.99)   # on the leg home
