@@ -106,3 +106,16 @@ def test_autostart_flights_on_noisy_sensors_are_identical_run_to_run_and_the_see
     assert len(other) > 500 and sum(a[k] != c[k] for k in other) > 0.9 * len(other)   # another seed: another flight
     # and it flew: up to 1.5 m and back
     assert min(v["z"] for (t, _), v in a.items() if t == "LOCAL_POSITION_NED") < -1.4
+
+
+@pytest.mark.parametrize("mission,rmse_band", [("missions/spiral-wind.yaml", 0.10), ("missions/square.waypoints", 0.11)])
+def test_the_other_committed_missions_fly_on_the_ekf_without_divergence(tmp_path, mission, rmse_band):
+    # measured: spiral-wind 40 mm true RMSE, square.waypoints 44 mm; estimation 28-29 mm RMS horizontal,
+    # velocity 0.017-0.025 m/s, roll/pitch 0.05-0.07 deg, yaw 0.06 deg
+    r, m, _ = fly(tmp_path, mission)
+    assert r.returncode == 0, r.stderr
+    assert m["completed"] and m["disarmed"]
+    assert m["rmse_true_m"]["norm"] < rmse_band, m["rmse_true_m"]
+    e = m["estimation"]
+    assert e["pos_h_m"]["rms"] < 0.09 and e["pos_v_m"]["rms"] < 0.06 and e["vel_m_s"]["rms"] < 0.075
+    assert e["roll_pitch_deg"]["rms"] < 0.25 and e["yaw_deg"]["rms"] < 0.2
