@@ -41,6 +41,17 @@ class Airframe:
         """Per-motor thrust at hover."""
         return self.mass_kg * self.gravity_m_s2 / len(self.rotors)
 
+    @property
+    def radius_m(self) -> float:
+        """The vehicle's size as a sphere about its centre of mass (for collisions between
+        vehicles): the longest rotor arm plus a propeller's radius, taken as half the distance
+        between the two nearest rotors, the largest propellers that do not overlap (iris:
+        0.256 m + 0.130 m; its real 10-inch propellers have 0.127 m)."""
+        arm = max(math.hypot(r.x_m, r.y_m) for r in self.rotors)
+        gap = min(math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
+                  for k, a in enumerate(self.rotors) for b in self.rotors[k + 1:])
+        return arm + 0.5 * gap
+
     def allocation(self) -> tuple[tuple[float, float, float, float], ...]:
         """Rows map motor thrusts (N) to [F (N), tau_x, tau_y, tau_z (N*m)] in body FLU."""
         r = self.rotors

@@ -4,7 +4,9 @@ Frames are packed and parsed by `quadcommon.fastmav` (derived from pymavlink, 3 
 faster); whatever its fast path does not take is pymavlink's to judge.
 
 Outgoing: `Encoder.step()` packs one step's datagram (HIL_GPS when due, HIL_STATE_QUATERNION,
-LOCAL_POSITION_NED, HIL_SENSOR, in that order) and `Encoder.command_ack()` the handshake answer.
+LOCAL_POSITION_NED, HIL_SENSOR, in that order) and `Encoder.command_ack()` the handshake answer;
+`truth()`, `min_distance()` and `statustext()` what the truth output carries. One encoder per
+vehicle, with the vehicle's system id (quadcommon.instances: instance i is system i + 1).
 The inputs are already in MAVLink's frames (`sitl.sensors` converts); this module only scales
 to MAVLink's integer units (degE7, mm, cm/s, cdeg, mG) and packs.
 
@@ -41,6 +43,15 @@ _HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 _COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 _OUTGOING = (_HIL_GPS, _HIL_STATE_QUATERNION, _LOCAL_POSITION_NED, MSG_ID_HIL_SENSOR, _COMMAND_ACK)
 _INCOMING = (_HIL_ACTUATOR_CONTROLS, _HEARTBEAT, _COMMAND_LONG)
+_NAMED_VALUE_FLOAT = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT    # char[] fields: pymavlink packs these
+_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
+MIN_DISTANCE_NAME = b"min_dist"         # NAMED_VALUE_FLOAT: metres to the nearest other vehicle
+SEVERITY_WARNING = mavlink.MAV_SEVERITY_WARNING
+SEVERITY_CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
+STATUSTEXT_CHARS = 50
+# COMMAND_ACK.result_param2 of a DENIED handshake: why (docs/sim-link.md)
+DENIED_PERIOD = 1                       # the control period is unusable, or not the world's
+DENIED_SYSTEM_ID = 2                    # another vehicle's flight controller has this system id
 CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 CMD_INJECT_FAILURE = mavlink.MAV_CMD_INJECT_FAILURE
 RESULT_UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
@@ -174,10 +185,11 @@ def _u16(v: float) -> int:
 
 
 class Encoder:
-    """Packs the plant's datagrams; the sequence number advances by one per frame."""
+    """Packs one vehicle's datagrams, from its system id and the plant's component; the
+    sequence number advances by one per frame."""
 
-    def __init__(self):
-        self._fast = FastEncoder(PLANT_SYSTEM_ID, PLANT_COMPONENT_ID, _OUTGOING)
+    def __init__(self, system_id: int = PLANT_SYSTEM_ID):
+        self._fast = FastEncoder(system_id, PLANT_COMPONENT_ID, _OUTGOING)
 
     def truth(self, time_usec: int, truth: TruthSample) -> bytes:
         """Ground truth: HIL_STATE_QUATERNION then LOCAL_POSITION_NED (its float position; the
@@ -188,9 +200,20 @@ class Encoder:
                 + encode(_LOCAL_POSITION_NED, ((time_usec // 1000) & 0xFFFFFFFF, *truth.pos_ned_m,
                                                *truth.vel_ned_m_s)))
 
-    def command_ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
+    def command_ack(self, command: int, result: int, target_system: int, target_component: int,
+                    reason: int = 0) -> bytes:
         # command, result, progress, result_param2, target_system, target_component
-        return self._fast.encode(_COMMAND_ACK, (command, result, 0, 0, target_system, target_component))
+        return self._fast.encode(_COMMAND_ACK, (command, result, 0, reason, target_system, target_component))
+
+    def min_distance(self, time_usec: int, distance_m: float) -> bytes:
+        """NAMED_VALUE_FLOAT "min_dist": the distance (m) from this vehicle's centre to the
+        nearest other vehicle's."""
+        return self._fast.encode(_NAMED_VALUE_FLOAT, ((time_usec // 1000) & 0xFFFFFFFF, MIN_DISTANCE_NAME,
+                                                      distance_m))
+
+    def statustext(self, text: str, severity: int = SEVERITY_CRITICAL) -> bytes:
+        """One STATUSTEXT (the text cut to its 50 characters)."""
+        return self._fast.encode(_STATUSTEXT, (severity, text.encode()[:STATUSTEXT_CHARS], 0, 0))
 
     def step(self, time_usec: int, sensor: InertialSample, truth: TruthSample | None,
              gps: GpsSample | None) -> bytes:
