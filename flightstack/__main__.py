@@ -1,10 +1,18 @@
-"""python -m flightstack: the flight controller (see flightstack/app.py)."""
+"""python -m flightstack: the flight controller (see flightstack/app.py).
+
+`--instance i` flies vehicle i of a world of several (`python -m sitl --vehicles N`) with PX4
+SITL's instance map (quadcommon.instances): system id i + 1, the sim link to udp 4560 + i, GCS
+links to udp 14550 and 14540 + i, vehicle i's home (a line east of the default home, 5 m apart,
+as the plant's default), its own seed and its own folder of flight logs. `--sim`, `--out`,
+`--system-id`, `--home`, `--seed` and `--log-dir` still say otherwise.
+"""
 from __future__ import annotations
 
 import sys
 
+from quadcommon import instances
 from quadcommon.cli import Parser, positive_float
-from quadcommon.geodesy import parse_home
+from quadcommon.geodesy import DEFAULT_HOME, Home, parse_home
 
 
 def _home(text: str):
@@ -33,11 +41,18 @@ def parse(argv):
     p = Parser(prog="python -m flightstack",
                description="The SMC&A-LADRC flight controller. Talks MAVLink to the plant on the sim "
                            "link (lockstep) and to ground stations on its GCS links.")
-    p.add_argument("--sim", default="udp:127.0.0.1:4560", metavar="URL",
-                   help="where the plant listens (default udp:127.0.0.1:4560)")
+    p.add_argument("--instance", type=int, default=None, metavar="I",
+                   help=f"vehicle I (0..{instances.MAX_VEHICLES - 1}) of a world of several, with PX4's instance "
+                        "map: system id I + 1, sim link udp 4560 + I, GCS links udp 14550 and 14540 + I, "
+                        "vehicle I's home and seed")
+    p.add_argument("--system-id", type=int, default=None, metavar="ID",
+                   help=f"MAVLink system id, {instances.MIN_SYSTEM_ID}..{instances.MAX_SYSTEM_ID} "
+                        "(default 1, or I + 1 with --instance)")
+    p.add_argument("--sim", default=None, metavar="URL",
+                   help="where the plant listens (default udp:127.0.0.1:4560, or 4560 + I with --instance)")
     p.add_argument("--out", action="append", metavar="URL",
                    help="a GCS link, udpout:HOST:PORT or udpin:HOST:PORT; repeatable "
-                        "(default udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540)")
+                        "(default udpout:127.0.0.1:14550 and udpout:127.0.0.1:14540, or 14540 + I with --instance)")
     p.add_argument("--airframe", default="iris", help="airframe name or .yaml file (default iris)")
     p.add_argument("--controller", default="smc-aladrc", choices=CASCADES, help="cascade (default smc-aladrc)")
     p.add_argument("--gains", default=None, help="gain preset name or .yaml (default: the airframe's)")
@@ -53,7 +68,8 @@ def parse(argv):
                    help="with --estimator truth: white noise added to the true position (m, default 0)")
     p.add_argument("--truth-noise-att", type=_nonneg, default=0.0, metavar="RAD",
                    help="with --estimator truth: white noise added to the true attitude (rad, default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the estimator noise (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the estimator noise (default 0; with --instance, vehicle I's share of it)")
     p.add_argument("--sim-timeout", type=positive_float, default=3.0, metavar="S",
                    help="wall seconds without HIL_SENSOR before the sim link counts as lost (default 3)")
     p.add_argument("--autostart", default=None, metavar="MISSION",
@@ -71,7 +87,43 @@ def parse(argv):
                 raise ValueError
         except ValueError:
             p.error("--signing-key must be 64 hex digits (32 bytes)")
+    why = apply_instance(args)
+    if why:
+        p.error(why)
     return args
+
+
+def apply_instance(args) -> str | None:
+    """Fill in what --instance implies where nothing more explicit was given; returns why the
+    identity or the ports cannot be, or None."""
+    i = args.instance
+    if i is not None:
+        why = instances.check_instance(i)
+        if why:
+            return f"--instance: {why}"
+    n = 0 if i is None else i
+    if args.system_id is None:
+        args.system_id = instances.system_id(n)
+    why = instances.check_system_id(args.system_id)
+    if why:
+        return f"--system-id: {why}"
+    if args.sim is None:
+        args.sim = f"udp:127.0.0.1:{instances.sim_port(n)}"
+    if not args.out:
+        args.out = [f"udpout:127.0.0.1:{instances.GCS_PORT}", f"udpout:127.0.0.1:{instances.api_port(n)}"]
+    if i is not None:
+        if args.home is None:
+            h = instances.instance_home(Home(*DEFAULT_HOME), i)
+            args.home = (h.lat_deg, h.lon_deg, h.alt_m)
+        args.seed = instances.vehicle_seed(args.seed, i)
+        if args.log_dir is None:
+            from flightstack.flightlog import default_folder
+            args.log_dir = str(default_folder() / f"instance-{i}")
+    sim_port = args.sim.rsplit(":", 1)[-1]
+    for url in args.out:
+        if url.startswith("udpout:") and url.rsplit(":", 1)[-1] == sim_port:
+            return f"--out {url} would send GCS traffic to the sim link's port {sim_port} (--sim {args.sim})"
+    return None
 
 
 if __name__ == "__main__":

@@ -27,12 +27,13 @@ from flightstack.flightlog import FlightLogs, default_folder
 from flightstack.inputs import GpsFix, TruthSample
 from flightstack.mavlink.gcs import GcsServer
 from flightstack.mavlink.links import LinkError
-from flightstack.mavlink.simlink import SensorTick, SimAck
+from flightstack.mavlink.simlink import DENIED_SYSTEM_ID, SensorTick, SimAck
 from flightstack.paramfile import ParamFile
 from flightstack.params import build_registry
 from flightstack.simport import SimPort
 
 PROG = "flightstack"
+EXIT_BAD_ARGS = 2
 EXIT_SIM_LOST = 3
 
 
@@ -57,14 +58,16 @@ class FlightController:
             raise ValueError(f"control rate {args.rate_hz:g} Hz must give a whole number of microseconds")
         outs = args.out or ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"]
         key = bytes.fromhex(args.signing_key) if args.signing_key else None
+        self.system_id = args.system_id
         self.flight_logs = None if args.no_log else FlightLogs(args.log_dir or default_folder())
         self.gcs = GcsServer(self.core, outs, key, storage=self.paramfile, log=log, flight_logs=self.flight_logs,
-                             log_epoch_us=int(time.time() * 1e6))
+                             log_epoch_us=int(time.time() * 1e6), system_id=self.system_id)
         self.autostart = None
         if args.autostart:
             from quadcommon.missionfile import load_mission
             self.autostart = Autostart(self.core, load_mission(args.autostart), args.autostart)
-        self.sim = SimPort(args.sim, period_us, truth=est.wants_truth)
+        self.sim = SimPort(args.sim, period_us, truth=est.wants_truth,
+                           system_id=self.system_id)
         self.last_tick_us = -1
         self.last_act = b""
         self.arm_wall: float | None = None
@@ -85,9 +88,16 @@ class FlightController:
             elif kind is GpsFix:
                 core.on_gps(v)
             elif kind is SimAck and v.command == 511 and v.result != 0:
-                log(f"error: the plant refused a control period of {self.sim.period_us} us "
-                    "(it must be a whole number of physics steps) or the ground truth")
-                self.exit_code = EXIT_SIM_LOST
+                if v.reason == DENIED_SYSTEM_ID:
+                    log(f"error: the plant refused system id {self.system_id}: another vehicle's flight "
+                        "controller has it, and a ground station would merge the two (give each its own "
+                        "--instance or --system-id)")
+                    self.exit_code = EXIT_BAD_ARGS
+                else:
+                    log(f"error: the plant refused a control period of {self.sim.period_us} us "
+                        "(it must be a whole number of physics steps, and the same for every vehicle of "
+                        "the world) or the ground truth")
+                    self.exit_code = EXIT_SIM_LOST
                 self.stop = True
             elif kind is SimAck and v.command == 420 and v.result != 0:
                 log("the plant refused a failure injection (see its log)")
@@ -133,6 +143,9 @@ class FlightController:
         links = ", ".join(f"{l.url} (from port {l.sock.getsockname()[1]})" for l in self.gcs.links)
         if self.flight_logs is not None:
             log(f"flight logs in {self.flight_logs.folder}")
+        who = "" if self.args.instance is None else f"instance {self.args.instance}, "
+        if who or self.system_id != 1:
+            log(f"{who}system id {self.system_id}")
         log(f"waiting for the plant on udp {sim.plant_addr[0]}:{sim.plant_addr[1]} "
             f"(sim link from port {sim.local_port}); GCS links: {links}")
         gcs_socks = {link.sock: link for link in self.gcs.links}

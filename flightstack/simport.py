@@ -19,9 +19,9 @@ SPIN_S = 0.002             # ... then poll for the next one this long before sle
 
 
 class SimPort:
-    def __init__(self, url: str, period_us: int, truth: bool = False):
+    def __init__(self, url: str, period_us: int, truth: bool = False, system_id: int = 1):
         kind, host, port = parse_url(url if url.startswith("udp") else "udpout:" + url)
-        self.codec = SimLinkCodec()
+        self.codec = SimLinkCodec(system_id)
         self.period_us = period_us
         self.truth = truth                 # ask the plant for ground truth (the truth estimator)
         self.plant_addr = (socket.gethostbyname(host), port)

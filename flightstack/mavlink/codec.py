@@ -11,7 +11,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-SYSTEM_ID = 1
+SYSTEM_ID = 1                   # the default; the process's own (--system-id, --instance) is passed where needed
 AUTOPILOT_COMPONENT = 1
 
 

@@ -46,20 +46,23 @@ class NoStorage:
 
 class GcsServer:
     def __init__(self, core: FlightCore, urls: list[str], signing_key: bytes | None = None,
-                 storage: "ParamStorage | None" = None, log=None, flight_logs=None, log_epoch_us: int = 0):
+                 storage: "ParamStorage | None" = None, log=None, flight_logs=None, log_epoch_us: int = 0,
+                 system_id: int = SYSTEM_ID):
         """`storage` does the parameter file's I/O (the process edge's); `log(text)` takes one
         line for the operator's console; `flight_logs` (flightstack.flightlog.FlightLogs) keeps
-        a log of each armed flight, stamped log_epoch_us + simulated time."""
+        a log of each armed flight, stamped log_epoch_us + simulated time; `system_id` is the
+        vehicle's (instance i of a swarm is i + 1)."""
         self.core = core
-        self.codec = Codec()
+        self.system_id = system_id
+        self.codec = Codec(system_id)
         # Frames are encoded once, unsigned and with seq 0; each link stamps (and signs) them
         # per destination (framing.py).
-        self._encoder = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=AUTOPILOT_COMPONENT)
+        self._encoder = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=AUTOPILOT_COMPONENT)
         signer = None
         if signing_key is not None:
             self.codec.set_signing(signing_key)
             signer = Signer(signing_key, self.codec.mav.signing.timestamp)
-        self.telemetry = Telemetry(core)
+        self.telemetry = Telemetry(core, system_id)
         self.links = [Link.open(u, DEFAULT_RATES, signer) for u in urls]
         self.params = ParamProtocol(core.params)
         self.commands = cmds.CommandHandler(self)
@@ -123,7 +126,7 @@ class GcsServer:
     def _for_us(self, m) -> bool:
         ts = getattr(m, "target_system", 0)
         tc = getattr(m, "target_component", 0)
-        return ts in (0, SYSTEM_ID) and tc in (0, AUTOPILOT_COMPONENT)
+        return ts in (0, self.system_id) and tc in (0, AUTOPILOT_COMPONENT)
 
     def dispatch(self, m, link: Link, addr, now: float) -> None:
         t = m.get_type()
@@ -355,7 +358,9 @@ class GcsServer:
             if type(ev) is Event:
                 self.say(ev.text, ev.severity)
             else:
-                self.broadcast(event_message(self.core, ev))
+                msg = event_message(self.core, ev)   # None for the plant's requests (app.py forwards them)
+                if msg is not None:
+                    self.broadcast(msg)
         if not armed:
             self._record(False)             # after the tick's events: "Disarmed" is in the log
         self.flush_params(now)

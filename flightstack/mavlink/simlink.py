@@ -23,7 +23,7 @@ ACTUATORS_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
-PLANT_SYSTEM, PLANT_COMPONENT = 1, 51
+PLANT_COMPONENT = 51                    # the plant's side of a vehicle: the vehicle's system id, component 51
 U16_UNKNOWN = 65535
 
 
@@ -37,12 +37,18 @@ class SensorTick(NamedTuple):
 class SimAck(NamedTuple):
     command: int
     result: int
+    reason: int = 0                     # result_param2 of a DENIED handshake (docs/sim-link.md)
+
+
+DENIED_PERIOD = 1                       # the plant's reasons for a DENIED handshake
+DENIED_SYSTEM_ID = 2
 
 
 class SimLinkCodec:
-    def __init__(self):
-        self.codec = Codec()            # the fallback's pymavlink endpoint; counts bad frames
-        self._out = FastEncoder(SYSTEM_ID, AUTOPILOT_COMPONENT, (HEARTBEAT_ID, COMMAND_LONG_ID, ACTUATORS_ID))
+    def __init__(self, system_id: int = SYSTEM_ID):
+        self.codec = Codec(system_id)   # the fallback's pymavlink endpoint; counts bad frames
+        self._out = FastEncoder(system_id, AUTOPILOT_COMPONENT, (HEARTBEAT_ID, COMMAND_LONG_ID, ACTUATORS_ID))
+        self._plant_system = system_id
         self._in = FastDecoder((HIL_SENSOR_ID, HIL_GPS_ID, HSQ_ID, LPN_ID, COMMAND_ACK_ID), self.codec.mav)
         self._zeros12 = (0.0,) * 12
 
@@ -62,7 +68,7 @@ class SimLinkCodec:
     def _command(self, command: int, *params: float) -> bytes:
         p = (list(params) + [0.0] * 7)[:7]
         # target_system, target_component, command, confirmation, param1..param7
-        return self._out.encode(COMMAND_LONG_ID, (PLANT_SYSTEM, PLANT_COMPONENT, command, 0, *p))
+        return self._out.encode(COMMAND_LONG_ID, (self._plant_system, PLANT_COMPONENT, command, 0, *p))
 
     def inject_failure(self, unit: int, kind: int, instance: int) -> bytes:
         """MAV_CMD_INJECT_FAILURE for the plant, which applies it to its sensors or motors."""
@@ -104,7 +110,7 @@ class SimLinkCodec:
                 out.append(GpsFix(m.time_usec, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
                                   vel, eph, epv, m.satellites_visible))
             elif msg_id == COMMAND_ACK_ID:
-                out.append(SimAck(m.command, m.result))
+                out.append(SimAck(m.command, m.result, m.result_param2))
         return out
 
 

@@ -15,7 +15,8 @@ from flightstack.mavlink.codec import mavlink
 from flightstack.mavlink.mission import mission_current
 
 FW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255      # 0.1.0, official release type
-UID = 0x5A1C_1ADC_0000_0001
+UID = 0x5A1C_1ADC_0000_0001     # system 1's; each system id has its own (UID_BASE | system id)
+UID_BASE = UID & ~0xFF
 
 # As PX4 announces them: byte-wise parameter encoding (INT32 parameters), not PARAM_FLOAT
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
@@ -59,8 +60,9 @@ class Telemetry:
     """Builds messages from a FlightCore. One instance per process; messages are cached per tick
     so that several links sending the same stream encode it once."""
 
-    def __init__(self, core: FlightCore):
+    def __init__(self, core: FlightCore, system_id: int = 1):
         self.core = core
+        self.uid = UID_BASE | system_id     # vehicles of one swarm must not share a uid
         self._builders = {n: getattr(self, "_" + n.lower()) for n in DEFAULT_RATES}
         self._cache_tick = -1
         self._cache: dict[str, list] = {}
@@ -96,7 +98,7 @@ class Telemetry:
 
     def autopilot_version(self):
         return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES, FW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, UID, [0] * 18)
+            CAPABILITIES, FW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.uid, [0] * 18)
 
     # -- state ---------------------------------------------------------------------------
     def _ned(self):
