@@ -29,8 +29,11 @@ MODE_NAMES = {v: k for k, v in MODES.items() if k not in ("LOITER", "RETURN")}
 
 class Gcs:
     def __init__(self, port: int | str, system: int = 255, component: int = 190, heartbeat: bool = True,
-                 keep: int = 200000):
+                 keep: int = 200000, target: int = 1):
+        """`target`: the vehicle's system id (instance i of a swarm is i + 1); messages from
+        other systems are ignored, and commands go to it."""
         url = port if isinstance(port, str) else f"udpin:127.0.0.1:{port}"
+        self.target = target
         self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=component,
                                                dialect="common")
         self.mav = self.conn.mav
@@ -78,7 +81,7 @@ class Gcs:
                 continue
             if m is None or m.get_type() == "BAD_DATA":
                 continue
-            if m.get_srcSystem() != 1:
+            if m.get_srcSystem() != self.target:
                 continue
             if self._tlog is not None:
                 # tlog: 8-byte big-endian microseconds since the epoch, then the raw message,
@@ -242,7 +245,7 @@ class Gcs:
         for attempt in range(retries + 1):
             with self.lock:
                 n = self.count
-            self.mav.command_long_send(1, 1, cmd, attempt, *p)
+            self.mav.command_long_send(self.target, 1, cmd, attempt, *p)
             try:
                 ack = self._wait_after(n, lambda m: m.command == cmd, "COMMAND_ACK", timeout / (retries + 1))
                 return ack.result
@@ -254,7 +257,7 @@ class Gcs:
         with self.lock:
             n = self.count
         p = list(params4) + [math.nan] * (4 - len(params4))
-        self.mav.command_int_send(1, 1, frame, cmd, 0, 0, p[0], p[1], p[2], p[3], x, y, z)
+        self.mav.command_int_send(self.target, 1, frame, cmd, 0, 0, p[0], p[1], p[2], p[3], x, y, z)
         return self._wait_after(n, lambda m: m.command == cmd, "COMMAND_ACK", timeout).result
 
     def _wait_after(self, n: int, pred, t: str, timeout: float):
@@ -333,7 +336,7 @@ class Gcs:
         ptype = self.param_type(name, timeout) if ptype is None else ptype
         with self.lock:
             n = self.count
-        self.mav.param_set_send(1, 1, name.encode(), encode_param(value, ptype), ptype)
+        self.mav.param_set_send(self.target, 1, name.encode(), encode_param(value, ptype), ptype)
         return param_value(self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout))
 
     def param_list(self, timeout: float = 10.0, quiet_s: float = 0.5) -> dict:
@@ -341,7 +344,7 @@ class Gcs:
         the missing indices one by one once the stream goes quiet."""
         with self.lock:
             n = self.count
-        self.mav.param_request_list_send(1, 1)
+        self.mav.param_request_list_send(self.target, 1)
         got: dict[int, object] = {}
         count = None
         deadline = time.monotonic() + timeout
@@ -352,7 +355,7 @@ class Gcs:
                 raise TimeoutError(f"parameter list incomplete: {len(got)} of {count}")
             if count is not None and now - last_new > quiet_s:
                 for i in sorted(set(range(count)) - set(got))[:10]:
-                    self.mav.param_request_read_send(1, 1, b"", i)
+                    self.mav.param_request_read_send(self.target, 1, b"", i)
                 last_new = now
             with self.lock:
                 new = self._since(n)
@@ -370,7 +373,7 @@ class Gcs:
     def param_get(self, name: str, timeout: float = 5.0):
         with self.lock:
             n = self.count
-        self.mav.param_request_read_send(1, 1, name.encode(), -1)
+        self.mav.param_request_read_send(self.target, 1, name.encode(), -1)
         return param_value(self._wait_after(n, lambda m: m.param_id == name, "PARAM_VALUE", timeout))
 
 

@@ -53,13 +53,13 @@ def samples(gcs: Gcs, since: int = 0, truth: TruthListener | None = None):
                 for i in range(4):
                     row[f"motor{i + 1}_pwm"] = getattr(motors, f"servo{i + 1}_raw")
             if truth is not None:
-                _add_truth(row, truth, att)
+                _add_truth(row, truth, att, gcs.target)
             rows.append(row)
     return rows
 
 
-def _add_truth(row: dict, truth: TruthListener, att) -> None:
-    s = truth.at(row["t_s"])
+def _add_truth(row: dict, truth: TruthListener, att, system: int = 1) -> None:
+    s = truth.at(row["t_s"], system)
     if s is None or abs(s.t_s - row["t_s"]) > TRUTH_MATCH_S:
         return
     p, v = ned_to_enu(s.pos_ned_m), ned_to_enu(s.vel_ned_m_s)

@@ -32,16 +32,16 @@ def result_name(code: int) -> str:
     return e.name.replace("MAV_MISSION_", "") if e else str(code)
 
 
-def _item_int(seq: int, it: mi.MissionItem, current: int = 0):
+def _item_int(seq: int, it: mi.MissionItem, current: int = 0, target: int = 1):
     scale = 1e7 if it.frame in mi.GLOBAL_FRAMES else 1e4
     x = 0 if not math.isfinite(it.x) else int(round(it.x * scale))
     y = 0 if not math.isfinite(it.y) else int(round(it.y * scale))
-    return M.MAVLink_mission_item_int_message(1, 1, seq, it.frame, it.command, current, int(it.autocontinue),
+    return M.MAVLink_mission_item_int_message(target, 1, seq, it.frame, it.command, current, int(it.autocontinue),
                                               it.param1, it.param2, it.param3, it.param4, x, y, it.z, 0)
 
 
-def _item_float(seq: int, it: mi.MissionItem, current: int = 0):
-    return M.MAVLink_mission_item_message(1, 1, seq, it.frame, it.command, current, int(it.autocontinue),
+def _item_float(seq: int, it: mi.MissionItem, current: int = 0, target: int = 1):
+    return M.MAVLink_mission_item_message(target, 1, seq, it.frame, it.command, current, int(it.autocontinue),
                                           it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0)
 
 
@@ -53,7 +53,7 @@ def upload(gcs, items, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT
     items = list(items)
     with gcs.lock:
         n = gcs.count
-    gcs.mav.mission_count_send(1, 1, len(items), mission_type)
+    gcs.mav.mission_count_send(gcs.target, 1, len(items), mission_type)
     last_activity = time.monotonic()
     attempts = 0
     sent = set()
@@ -69,7 +69,7 @@ def upload(gcs, items, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT
                     raise MissionError(f"mission upload timed out after {retries} retries "
                                        f"({len(sent)} of {len(items)} items requested)")
                 if not sent:
-                    gcs.mav.mission_count_send(1, 1, len(items), mission_type)
+                    gcs.mav.mission_count_send(gcs.target, 1, len(items), mission_type)
                 last_activity = time.monotonic()
             continue
         n = m._index + 1
@@ -88,7 +88,7 @@ def upload(gcs, items, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT
         if not 0 <= seq < len(items):
             continue
         builder = _item_int if t == "MISSION_REQUEST_INT" else _item_float
-        gcs.mav.send(builder(seq, items[seq], 1 if seq == 0 else 0))
+        gcs.mav.send(builder(seq, items[seq], 1 if seq == 0 else 0, gcs.target))
         sent.add(seq)
         if progress is not None:
             progress(len(sent), len(items))
@@ -118,7 +118,7 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
         n = gcs.count
     count = None
     for _ in range(retries + 1):
-        gcs.mav.mission_request_list_send(1, 1, mission_type)
+        gcs.mav.mission_request_list_send(gcs.target, 1, mission_type)
         try:
             m = _next(gcs, n, ("MISSION_COUNT",), timeout_s)
             count = m.count
@@ -131,7 +131,7 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
     items = []
     for seq in range(count):
         for attempt in range(item_retries + 1):
-            gcs.mav.mission_request_int_send(1, 1, seq, mission_type)
+            gcs.mav.mission_request_int_send(gcs.target, 1, seq, mission_type)
             try:
                 deadline = time.monotonic() + item_timeout_s
                 while True:
@@ -146,7 +146,7 @@ def download(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S, r
             except TimeoutError:
                 if attempt == item_retries:
                     raise MissionError(f"no item {seq} from the vehicle after {item_retries} retries") from None
-    gcs.mav.mission_ack_send(1, 1, M.MAV_MISSION_ACCEPTED, mission_type)
+    gcs.mav.mission_ack_send(gcs.target, 1, M.MAV_MISSION_ACCEPTED, mission_type)
     return items
 
 
@@ -154,7 +154,7 @@ def clear(gcs, mission_type: int = 0, timeout_s: float = REQUEST_TIMEOUT_S) -> i
     with gcs.lock:
         n = gcs.count
     for _ in range(RETRIES + 1):
-        gcs.mav.mission_clear_all_send(1, 1, mission_type)
+        gcs.mav.mission_clear_all_send(gcs.target, 1, mission_type)
         try:
             return _next(gcs, n, ("MISSION_ACK",), timeout_s).type
         except TimeoutError:

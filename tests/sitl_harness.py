@@ -150,3 +150,86 @@ class LossyProxy:
         self._t.join(2)
         self.v.close()
         self.c.close()
+
+
+class Fleet:
+    """A running world of n vehicles (one plant, n flight controllers with their instance
+    numbers, as `scripts/sitl-up --vehicles n` starts them), on free ports: a GCS client per
+    vehicle on its API port (`gcs[i]`, target system i + 1), a raw listener on the shared GCS
+    port (`heartbeats`: the system ids heard there), and the plant's ground truth."""
+
+    def __init__(self, n, speed="max", plant_args=(), fc_args=(), ready=True, **cfg):
+        from groundstation.launcher import free_udp_ports
+        import threading
+        self.n = n
+        self.truth = TruthListener()
+        self.gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.gcs_sock.bind(("127.0.0.1", 0))
+        self.gcs_sock.settimeout(0.2)
+        self.heartbeats: set[int] = set()
+        self._stop = threading.Event()
+        self._listener = threading.Thread(target=self._listen, daemon=True)
+        self._listener.start()
+        self.gcs = []
+        self.sitl = None
+        self.log_path = Path(tempfile.mkstemp(prefix="fleet-", suffix=".log")[1])
+        self._log = open(self.log_path, "w")
+        try:
+            for _ in range(5):                 # the API ports are consecutive: bind them all
+                base = free_udp_ports(n)
+                try:
+                    for i in range(n):
+                        self.gcs.append(Gcs(f"udpin:127.0.0.1:{base + i}", target=i + 1))
+                    break
+                except OSError:
+                    for g in self.gcs:
+                        g.close()
+                    self.gcs = []
+            self.cfg = SitlConfig(speed=speed, vehicles=n, gcs_port=self.gcs_sock.getsockname()[1],
+                                  api_port=base, sim_port=free_udp_ports(n), truth_port=self.truth.port,
+                                  plant_args=list(plant_args), fc_args=list(fc_args), **cfg)
+            self.sitl = Sitl(self.cfg, log=self._log)
+            self.sitl.start()
+            why = self.sitl.wait_ready(60.0)
+            if why:
+                raise RuntimeError(f"the fleet did not start: {why}\n{self.log()}")
+            for g in self.gcs:
+                g.wait_heartbeat(10.0)
+            if ready:
+                for g in self.gcs:
+                    g.wait_for(lambda m: m.onboard_control_sensors_health & PREARM, "SYS_STATUS", timeout=60.0)
+        except BaseException:
+            self.close()
+            raise
+
+    def _listen(self):
+        from pymavlink.dialects.v20 import common as mavlink
+        mav = mavlink.MAVLink(None)
+        mav.robust_parsing = True
+        while not self._stop.is_set():
+            try:
+                data, _ = self.gcs_sock.recvfrom(65535)
+            except OSError:
+                continue
+            for m in mav.parse_buffer(data) or []:
+                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    self.heartbeats.add(m.get_srcSystem())
+            mav.buf, mav.buf_index = bytearray(), 0
+
+    def log(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text()
+
+    def close(self):
+        try:
+            if self.sitl is not None:
+                self.sitl.stop()
+        finally:
+            for g in self.gcs:
+                g.close()
+            self._stop.set()
+            self._listener.join(2.0)
+            self.gcs_sock.close()
+            self.truth.close()
+            self._log.close()
