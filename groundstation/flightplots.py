@@ -62,3 +62,31 @@ def plots(out: Path, plan, rows: list, m: dict) -> list[Path]:
         fig.tight_layout(); fig.savefig(out / "estimation.png", dpi=110); plt.close(fig)
         made.append(out / "estimation.png")
     return made
+
+
+def fleet_plot(path: Path, names: list[str], rows_of: list[list], origins) -> Path | None:
+    """paths.png: every vehicle's path from above and its height over time, in one frame (the
+    first vehicle's local ENU; `origins` are the others' local origins in it). The true
+    position where the plant's truth was recorded, else the estimate."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    if not any(rows_of):
+        return None
+    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 5), gridspec_kw={"width_ratios": [1, 1.3]})
+    for name, rows, o in zip(names, rows_of, origins):
+        if not rows:
+            continue
+        true = all("x_true_m" in r for r in rows[len(rows) // 2:])
+        key = "_true_m" if true else "_m"
+        sel = [r for r in rows if f"x{key}" in r]
+        x = [o[0] + r[f"x{key}"] for r in sel]
+        y = [o[1] + r[f"y{key}"] for r in sel]
+        line, = top.plot(x, y, lw=1, label=f"{name}{'' if true else ' (estimate)'}")
+        top.plot(x[:1], y[:1], "o", color=line.get_color(), ms=4)
+        side.plot([r["t_s"] for r in sel], [o[2] + r[f"z{key}"] for r in sel], lw=1, color=line.get_color())
+    top.set_xlabel("east (m)"); top.set_ylabel("north (m)"); top.set_aspect("equal", adjustable="datalim")
+    top.set_title("paths from above (dots: homes)"); top.legend(fontsize=7)
+    side.set_xlabel("simulated time (s)"); side.set_ylabel("up (m)"); side.set_title("height")
+    fig.tight_layout(); fig.savefig(path, dpi=110); plt.close(fig)
+    return path

@@ -250,3 +250,51 @@ def test_launcher_prints_a_ready_line_per_vehicle_and_stops_them_all_or_names_th
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def test_fly_flies_one_mission_per_vehicle_at_once_and_plots_their_paths(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(SHORT)
+    b.write_text(SHORT.replace("name: short", "name: other").replace("[1, 1, 2]", "[-1, 2, 2.5]"))
+    out = tmp_path / "out"
+    r = run_cli("-m", "groundstation.fly", str(a), str(b), "--launch", "--speed", "max", "--quiet",
+                "--out", str(out), timeout=300)
+    assert r.returncode == 0, r.stderr
+    import json
+    summary = json.loads((out / "summary.json").read_text())
+    assert [(v["vehicle"], v["system_id"], v["completed"]) for v in summary] == [(0, 1, True), (1, 2, True)]
+    assert summary[1]["origin_enu_m"][0] == pytest.approx(5.0, abs=1e-6)     # the second home, 5 m east
+    for k, top in ((0, 2.0), (1, 2.5)):
+        m = json.loads((out / f"vehicle-{k}" / "metrics.json").read_text())
+        assert m["completed"] and m["disarmed"]
+        rows = (out / f"vehicle-{k}" / "telemetry.csv").read_text().splitlines()
+        header = rows[0].split(",")
+        z = [float(line.split(",")[header.index("z_true_m")]) for line in rows[1:]
+             if line.split(",")[header.index("z_true_m")]]
+        assert abs(max(z) - top) < 0.3                        # each flew its own mission
+        assert (out / f"vehicle-{k}" / "flight.tlog").stat().st_size > 10000
+    assert (out / "paths.png").stat().st_size > 10000
+    assert "[vehicle 1 (other)] other: tracking RMSE" in r.stdout
+
+
+def test_fly_refuses_missions_that_name_different_worlds(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(SHORT + "disturbance: {type: wind, velocity_m_s: [2, 0, 0]}\n")
+    b.write_text(SHORT + "disturbance: gusts\n")
+    r = run_cli("-m", "groundstation.fly", str(a), str(b), "--launch", timeout=30)
+    assert r.returncode == 2 and "the missions name different disturbances" in r.stderr, r.stderr
+
+
+def test_the_swarm_example_flies_three_vehicles_in_formation_with_pymavlink_only():
+    gcs, api, sim = free_udp_ports(1), free_udp_ports(3), free_udp_ports(3)
+    r = subprocess.run([sys.executable, "examples/swarm.py", "--launch", "--seconds", "3", "--gcs-port", str(gcs),
+                        "--api-port", str(api), "--sim-port", str(sim)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for i in range(3):
+        assert f"vehicle {i}: mission complete, landed and disarmed" in r.stdout
+    assert "all 3 vehicles flew the spiral in formation and landed" in r.stdout
+    imports = {line.split()[1].split(".")[0] for line in (ROOT / "examples/swarm.py").read_text().splitlines()
+               if line.startswith(("import ", "from "))}
+    assert imports <= {"__future__", "argparse", "math", "os", "struct", "subprocess", "sys", "threading", "time",
+                       "pymavlink"}, imports
