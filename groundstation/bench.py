@@ -4,7 +4,8 @@ In process: control step cost per cascade, plant step cost, real-time factor of 
 End to end over UDP and MAVLink: the lockstep real-time factor of a 20 s hover-and-move flight
 at --speed max, its ratio to the in-process figure, pacing lateness at --speed 1, the time to
 upload a 500-item mission, and the wall time of `scripts/fly missions/spiral.yaml --launch
---speed max`.
+--speed max`. Then worlds of 1, 2, 4 and 8 vehicles (groundstation/bench_multi.py): the lockstep
+factor and the cost of one vehicle-step, so that the scaling shows.
 """
 from __future__ import annotations
 
@@ -140,11 +141,17 @@ def build_parser() -> Parser:
                "UDP and MAVLink with the two real processes (about a minute). Nothing is asserted.")
     p.add_argument("--in-process", action="store_true",
                    help="only the in-process figures (a few seconds; no processes started)")
+    p.add_argument("--vehicles", action="store_true",
+                   help="only the figures of worlds of 1, 2, 4 and 8 vehicles (a few minutes)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.vehicles:
+        from groundstation import bench_multi
+        bench_multi.report()
+        return 0
     out = inprocess.report()
     if args.in_process:
         return 0
@@ -167,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  mission upload, 500 items over loopback: {up:.2f} s")
         fw = fly_spiral_wall(tmp)
         print(f"  scripts/fly missions/spiral.yaml --launch --speed max: {fw:.1f} s wall, start to finish")
+    from groundstation import bench_multi
+    bench_multi.report()
     return 0
 
 
