@@ -123,13 +123,13 @@ class Vehicle:
                 hold, 0.0, 0.0, math.nan, int(round(north * 1e4)), int(round(east * 1e4)), down,
                 M.MAV_MISSION_TYPE_MISSION)
 
-    def fly(self, phase_s: float, seconds: float = SPIRAL_S) -> None:
+    def fly(self, phase_s: float, seconds: float = SPIRAL_S, start_t_s: float = START_T_S) -> None:
         self.heartbeat()
         self.recv("HEARTBEAT", 30.0, lambda m: m.get_srcComponent() == 1)
         self.say(f"vehicle {self.instance} (system {self.system}) is up; waiting for it to be ready to arm")
         self.recv("SYS_STATUS", 120.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
         self.set_param("MIS_TRAJ", 2, integer=True)
-        self.set_param("MIS_START_T", START_T_S, integer=False)
+        self.set_param("MIS_START_T", start_t_s, integer=False)
         mission = items(phase_s, seconds)
         self.upload(mission)
         if self.command(M.MAV_CMD_MISSION_START, 0, len(mission) - 1) != M.MAV_RESULT_ACCEPTED:
@@ -173,6 +173,8 @@ def main(argv=None) -> int:
     p.add_argument("--vehicles", type=int, default=3, help="vehicles in the formation (default 3)")
     p.add_argument("--api-port", type=int, default=14540, help="instance 0's API port (default 14540)")
     p.add_argument("--seconds", type=float, default=SPIRAL_S, help="how much of the spiral to fly (default 20 s)")
+    p.add_argument("--start-at", type=float, default=START_T_S,
+                   help=f"simulated time at which all start the spiral (default {START_T_S:g} s)")
     p.add_argument("--launch", action="store_true", help="start scripts/sitl-up --vehicles N --speed max first")
     p.add_argument("--speed", default="max", help="with --launch (default max)")
     p.add_argument("--gcs-port", type=int, default=14550, help="with --launch (default 14550)")
@@ -191,7 +193,7 @@ def main(argv=None) -> int:
 
         def run(v):
             try:
-                v.fly(phase_s=v.instance * PATTERN_S / args.vehicles, seconds=args.seconds)
+                v.fly(phase_s=v.instance * PATTERN_S / args.vehicles, seconds=args.seconds, start_t_s=args.start_at)
             except Exception as exc:        # noqa: BLE001 - reported below, per vehicle
                 errors[v.instance] = exc
         threads = [threading.Thread(target=run, args=(v,), daemon=True) for v in swarm]

@@ -32,12 +32,19 @@ items:
 """
 
 
+# These flights are about the world and its lockstep, not about the EKF's alignment: its wait for
+# 10 s of healthy GPS before it is ready (EKF2_REQ_GPS_H) is cut to 2 s.
+QUICK_EKF = "EKF2_REQ_GPS_H: 2\n"
+
+
 @pytest.fixture
-def fleet_factory():
+def fleet_factory(tmp_path):
     made = []
+    params = tmp_path / "quick-ekf.yaml"
+    params.write_text(QUICK_EKF)
 
     def make(n=3, **kw):
-        f = Fleet(n, **kw)
+        f = Fleet(n, params=str(params), **kw)
         made.append(f)
         return f
 
@@ -131,8 +138,8 @@ def test_three_vehicles_fly_their_missions_at_once_in_one_lockstep(fleet_factory
 
 
 def _autostart_truth(fleet_factory, tmp_path, speed, seed=7):
-    path = tmp_path / "short.yaml"
-    path.write_text(SHORT)
+    path = tmp_path / "shorter.yaml"
+    path.write_text(SHORT.replace("hold_s: 2", "hold_s: 0.5"))
     f = fleet_factory(3, speed=speed, autostart=str(path), disturbance="gusts", seed=seed, ready=False)
     try:
         for g in f.gcs:
@@ -145,7 +152,7 @@ def _autostart_truth(fleet_factory, tmp_path, speed, seed=7):
 
 def test_a_swarm_flight_with_autostart_is_bit_identical_run_to_run_and_at_another_speed(fleet_factory, tmp_path):
     a = _autostart_truth(fleet_factory, tmp_path, "max")
-    b = _autostart_truth(fleet_factory, tmp_path, "1.5")
+    b = _autostart_truth(fleet_factory, tmp_path, "2")
     for s in (1, 2, 3):
         end = min(max(a[s]), max(b[s]))           # each run stops a moment after its landings
         ka, kb = {t for t in a[s] if t <= end}, {t for t in b[s] if t <= end}
@@ -197,8 +204,21 @@ def test_a_second_flight_controller_with_a_taken_system_id_is_refused_and_exits_
     sim, gcs = free_udp_ports(2), free_udp_ports(3)
     outs = lambda i: ["--out", f"udpout:127.0.0.1:{gcs}", "--out", f"udpout:127.0.0.1:{gcs + 1 + i}"]  # noqa: E731
     procs = [_plant(2, sim)]
+    plant_err = []
+
+    def claimed(vehicle):                   # the plant's lines, up to the one of vehicle's claim
+        import select
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end:
+            if select.select([procs[0].stderr], [], [], 0.5)[0]:
+                line = procs[0].stderr.readline()
+                plant_err.append(line)
+                if line.startswith(f"sitl: vehicle {vehicle}: flight controller at"):
+                    return
+        raise AssertionError(f"vehicle {vehicle} was not claimed: {plant_err}")
     try:
         procs.append(_fc("--instance", "0", "--sim", f"udp:127.0.0.1:{sim}", *outs(0)))
+        claimed(0)                          # first: the second one is the duplicate
         procs.append(_fc("--instance", "1", "--system-id", "1", "--sim", f"udp:127.0.0.1:{sim + 1}", *outs(1)))
         assert procs[2].wait(60) == 2
         err = procs[2].stderr.read()
@@ -210,7 +230,7 @@ def test_a_second_flight_controller_with_a_taken_system_id_is_refused_and_exits_
                 os.killpg(p.pid, signal.SIGTERM)
         for p in procs:
             p.wait(15)
-    plant_err = procs[0].stderr.read()
+    plant_err = "".join(plant_err) + procs[0].stderr.read()
     assert re.search(r"vehicle 1: refused the flight controller at 127\.0\.0\.1:\d+: system id 1 is already "
                      r"vehicle 0's flight controller's", plant_err), plant_err
 
@@ -287,7 +307,8 @@ def test_fly_refuses_missions_that_name_different_worlds(tmp_path):
 
 def test_the_swarm_example_flies_three_vehicles_in_formation_with_pymavlink_only():
     gcs, api, sim = free_udp_ports(1), free_udp_ports(3), free_udp_ports(3)
-    r = subprocess.run([sys.executable, "examples/swarm.py", "--launch", "--seconds", "3", "--gcs-port", str(gcs),
+    r = subprocess.run([sys.executable, "examples/swarm.py", "--launch", "--seconds", "2", "--start-at", "17",
+                        "--gcs-port", str(gcs),
                         "--api-port", str(api), "--sim-port", str(sim)], cwd=ROOT, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
