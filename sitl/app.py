@@ -573,20 +573,24 @@ class PlantProcess:
         single = len(vehicles) == 1
         serve = vehicles[0].serve if single else self._serve_between_steps
         exchange = self._exchange_one if single else self._exchange_all
-        world = self.world
-        update = world.update
+        v0 = vehicles[0]
+        update = self.world.update
+        touchdown = self.world.touchdown
         OK = Status.OK
         truth_out = opts.truth_out
         truth_every = max(1, round(1e6 / opts.truth_hz / period_us)) if truth_out else 0
-        out = vehicles[0]                   # the truth output leaves from vehicle 0's socket
+        out = v0                            # the truth output leaves from vehicle 0's socket
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         pacer.start(0.0)
         while True:
             t_us = self.steps * period_us
             t_s = t_us * 1e-6
-            states = [v.prepare(t_us, t_s) for v in vehicles]
-            events = update(t_s, states)
+            if single:
+                v0.prepare(t_us, t_s)
+                events = ()
+            else:
+                events = update(t_s, [v.prepare(t_us, t_s) for v in vehicles])
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
             cmds = exchange(t_us)
@@ -598,15 +602,21 @@ class PlantProcess:
             if events:
                 self._report(events)
             for v, cmd in zip(vehicles, cmds):
-                step = v.plant.step
+                plant = v.plant
+                step = plant.step
                 for _ in range(substeps):
                     status = step(cmd)
                 if status is not OK:
                     self.steps += 1
                     self._ignore_signals()
-                    self.log.line(f"error: the simulation stopped at t={v.plant.t_s:.3f} s: {v.tag}"
+                    self.log.line(f"error: the simulation stopped at t={plant.t_s:.3f} s: {v.tag}"
                                   f"{status.value} ({STATUS_TEXT.get(status, status.value)})")
                     return EXIT_SIM_FAILED, f"simulation failed: {v.tag}{status.value}"
+                if plant.touchdown_m_s is not None:
+                    impact = touchdown(plant.t_s, v.index, plant.touchdown_m_s)
+                    plant.touchdown_m_s = None
+                    if impact:
+                        self._report((impact,))
             self.steps += 1
 
     def _truth_datagram(self, t_us: int) -> bytes:

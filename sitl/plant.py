@@ -74,6 +74,7 @@ class Plant:
         self.last_disturbance = (0.0,) * 6
         self.ground = ground
         self.on_ground = ground and self.s[2] <= 0.0
+        self.touchdown_m_s: float | None = None   # descent speed of the last touchdown (for the world)
 
     def step(self, cmd) -> Status:
         """Advance one physics step with normalised motor commands (4 finite floats in 0..1)."""
@@ -89,6 +90,8 @@ class Plant:
         self.steps += 1
         self.t_s = self.steps * h
         if s[2] <= 0.0 and self.ground:
+            if s0[2] > 0.0:            # a touchdown: its speed, before the gear absorbs it
+                self.touchdown_m_s = -s[5]
             s = self._ground(s, f_n, dist)
         else:
             self.on_ground = False

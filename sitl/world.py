@@ -12,8 +12,8 @@ vehicle's own local ENU frame about its own home) and returns typed events. The 
   arm plus propeller). Two vehicles are in contact while their centres are closer than twice
   that; a `Contact` event is reported when a contact begins, and a pair counts as apart again
   only once it is RELEASE_M further away, so that a graze does not report every step.
-- A `GroundImpact` is a touchdown faster than IMPACT_SPEED_M_S: the vehicle was airborne at
-  the previous step and is on the ground now, and its descent speed then is the impact speed.
+- A `GroundImpact` is a touchdown faster than IMPACT_SPEED_M_S (the plant records each
+  touchdown's descent speed, `sitl.plant.Plant.touchdown_m_s`, at the physics step it happens).
   Ordinary landings (PX4's MPC_LAND_SPEED is 0.7 m/s) stay well below it.
 - Detection only: the vehicles' physics is not changed by a contact (they pass through each
   other). That is what a test or a swarm algorithm needs to know; a collision response would
@@ -58,29 +58,17 @@ class World:
         self.contacts = 0
         self.impacts = [0] * self.n
         self._touching: set[tuple[int, int]] = set()
-        self._descent = [None] * self.n            # descent speed at the last step, if airborne
+
+    def touchdown(self, t_s: float, vehicle: int, speed_m_s: float) -> GroundImpact | None:
+        """A vehicle touched the ground at speed_m_s: the impact, if it was one."""
+        if speed_m_s <= self.impact_speed_m_s:
+            return None
+        self.impacts[vehicle] += 1
+        return GroundImpact(t_s, vehicle, speed_m_s)
 
     def update(self, t_s: float, states) -> list:
-        """The states of every vehicle at one step (in vehicle order); returns the events that
-        began at this step."""
-        events = []
-        impact = self.impact_speed_m_s
-        descent = self._descent
-        for i, s in enumerate(states):
-            z = s.pos_enu_m[2]
-            if z > 0.0:
-                descent[i] = -s.vel_enu_m_s[2]
-            else:
-                was = descent[i]
-                if was is not None and was > impact:
-                    self.impacts[i] += 1
-                    events.append(GroundImpact(t_s, i, was))
-                descent[i] = None
-        if self.n > 1:
-            events += self._distances(t_s, states)
-        return events
-
-    def _distances(self, t_s: float, states) -> list:
+        """Every vehicle's state at one step (in vehicle order): the distances between them,
+        and the contacts that began at this step."""
         n, off = self.n, self.offsets
         pos = []
         for o, s in zip(off, states):

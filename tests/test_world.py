@@ -101,10 +101,21 @@ def test_contacts_begin_once_and_end_only_clear_of_the_touching_distance():
 
 
 def test_a_hard_touchdown_is_a_ground_impact_and_a_landing_is_not():
-    w = World([(0.0, 0.0, 0.0)], radius_m=0.4)
-    assert w.update(0.0, [state((0, 0, 0.01), (0, 0, -0.7))]) == []
-    assert w.update(0.002, [state((0, 0, 0.0))]) == []                  # a landing at 0.7 m/s
-    assert w.update(1.0, [state((0, 0, 0.1), (0, 0, -4.0))]) == []
-    assert w.update(1.002, [state((0, 0, 0.0))]) == [GroundImpact(1.002, 0, 4.0)]
-    assert w.update(1.004, [state((0, 0, 0.0))]) == []                  # resting: nothing more
-    assert w.impacts == [1] and w.nearest_m == [math.inf]               # alone: no distances
+    w = World([(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)], radius_m=0.4)
+    assert w.touchdown(1.0, 1, 0.7) is None                             # a landing at 0.7 m/s
+    assert w.touchdown(2.0, 1, 4.0) == GroundImpact(2.0, 1, 4.0)
+    assert w.impacts == [0, 1]
+
+
+def test_the_plant_records_each_touchdowns_speed():
+    from sitl.plant import Plant, initial_state
+    p = Plant(load_airframe("iris"), physics_hz=1000.0, state=initial_state((0.0, 0.0, 1.25)))
+    assert p.touchdown_m_s is None
+    while p.touchdown_m_s is None:                                      # dropped from 1.25 m, motors off
+        p.step((0.0,) * 4)
+    assert p.touchdown_m_s == pytest.approx(math.sqrt(2 * 9.81 * 1.25), rel=0.02)   # 4.95 m/s, less drag
+    assert p.s[2] == 0.0 and p.s[5] > -p.touchdown_m_s                   # the gear has begun to stop it
+    p.touchdown_m_s = None
+    for _ in range(100):                                                 # resting: no new touchdown
+        p.step((0.0,) * 4)
+    assert p.touchdown_m_s is None
