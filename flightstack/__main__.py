@@ -119,10 +119,10 @@ def apply_instance(args) -> str | None:
         if args.log_dir is None:
             from flightstack.flightlog import default_folder
             args.log_dir = str(default_folder() / f"instance-{i}")
-    sim_port = args.sim.rsplit(":", 1)[-1]
+    sim = args.sim.split(":")[-2:]
     for url in args.out:
-        if url.startswith("udpout:") and url.rsplit(":", 1)[-1] == sim_port:
-            return f"--out {url} would send GCS traffic to the sim link's port {sim_port} (--sim {args.sim})"
+        if url.startswith("udpout:") and url.split(":")[-2:] == sim:
+            return f"--out {url} would send GCS traffic to the sim link's port {sim[1]} (--sim {args.sim})"
     return None
 
 

@@ -23,7 +23,7 @@ ACTUATORS_ID = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
-PLANT_COMPONENT = 51                    # the plant's side of a vehicle: the vehicle's system id, component 51
+PLANT_COMPONENT = 51                    # the plant's side of a vehicle (its system id: instance i's is i + 1)
 U16_UNKNOWN = 65535
 
 
@@ -48,7 +48,7 @@ class SimLinkCodec:
     def __init__(self, system_id: int = SYSTEM_ID):
         self.codec = Codec(system_id)   # the fallback's pymavlink endpoint; counts bad frames
         self._out = FastEncoder(system_id, AUTOPILOT_COMPONENT, (HEARTBEAT_ID, COMMAND_LONG_ID, ACTUATORS_ID))
-        self._plant_system = system_id
+        self._plant_system = system_id  # commands to the plant name our own vehicle (it checks no target)
         self._in = FastDecoder((HIL_SENSOR_ID, HIL_GPS_ID, HSQ_ID, LPN_ID, COMMAND_ACK_ID), self.codec.mav)
         self._zeros12 = (0.0,) * 12
 
