@@ -160,8 +160,8 @@ def test_a_swarm_flight_with_autostart_is_bit_identical_run_to_run_and_at_anothe
         assert len(common) > 0.99 * max(len(ka), len(kb)) and len(common) > 500
         assert all(a[s][t] == b[s][t] for t in common)            # the same flight, bit for bit
     # ... and the vehicles are not copies of each other: each has its own sensors and gusts
-    t = sorted(set(a[1]) & set(a[2]))
-    assert sum(a[1][k].pos_ned_m != a[2][k].pos_ned_m for k in t) > 0.9 * len(t)
+    t = [k for k in set(a[1]) & set(a[2]) if a[1][k].pos_ned_m[2] < -0.3 and a[2][k].pos_ned_m[2] < -0.3]
+    assert len(t) > 200 and sum(a[1][k].pos_ned_m != a[2][k].pos_ned_m for k in t) > 0.99 * len(t)
     assert max(-x.pos_ned_m[2] for x in a[3].values()) > 1.8     # and they flew
 
 
