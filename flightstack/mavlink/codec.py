@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from flightstack.mavlink.signing import SignatureChecker  # noqa: E402
 
-SYSTEM_ID = 1
+SYSTEM_ID = 1                   # the default; the process's own (--system-id, --instance) is passed where needed
 AUTOPILOT_COMPONENT = 1
 
 
