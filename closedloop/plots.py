@@ -1,4 +1,7 @@
-"""Figures in the spirit of the paper's Figs. 4-10, from runner traces (matplotlib, headless)."""
+"""Figures in the spirit of the paper's Figs. 4-10, from runner traces (matplotlib, headless).
+
+`traces` is keyed by (case, mode, controller label, estimator); the paper's figures are drawn
+from the runs on the truth, and `ekf_*.png` from the same cases flown on sensors and the EKF."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,8 +18,9 @@ def _plt():
     return plt
 
 
-def _series(traces, case, mode, labels):
-    return [(lab, traces[(case, mode, lab)]) for lab in labels if (case, mode, lab) in traces]
+def _series(traces, case, mode, labels, estimator="truth"):
+    return [(lab, traces[(case, mode, lab, estimator)]) for lab in labels
+            if (case, mode, lab, estimator) in traces]
 
 
 def paper_figures(out: Path, traces: dict) -> list[Path]:
@@ -72,6 +76,10 @@ def paper_figures(out: Path, traces: dict) -> list[Path]:
     if step:
         made += _axes_plot(plt, out, step[:2], "fig9_step_tracking.png", "Step reference, step disturbance at 12 s (cf. Fig. 9)", save)
         _error_plot(plt, step, "Step case errors (cf. Fig. 10)", "fig10_step_errors.png", save)
+    wind_ekf = _series(traces, "spiral-wind", "physical", every, "ekf")
+    if wind_ekf:
+        _error_plot(plt, wind_ekf, "Tracking error in the eq. 38 wind x0.1, flown on px4-gz sensors and the EKF",
+                    "ekf_wind_errors.png", save, estimate=True)
     lit = _series(traces, "step", "paper-literal", main)
     if lit:
         made += _axes_plot(plt, out, lit, "literal_step.png",
@@ -95,13 +103,21 @@ def _axes_plot(plt, out, series, name, title, save, xmax=None):
     return []
 
 
-def _error_plot(plt, series, title, name, save):
+def _error_plot(plt, series, title, name, save, estimate=False):
+    """True tracking error per axis; with `estimate`, also the first series' estimation error
+    (estimate minus truth: the error the controller could not see)."""
     fig, axs = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     for i, axis in enumerate("xyz"):
         for lab, tr in series:
             axs[i].plot(tr.t, tr.error[:, i] * 1000.0, color=COLORS[lab], lw=1, label=lab)
+        arrays = [tr.error[tr.t > 2.0, i] * 1000.0 for _, tr in series]
+        if estimate:
+            lab, tr = series[0]
+            est_err = (tr.est_pos[:, i] - tr.pos[:, i]) * 1000.0
+            axs[i].plot(tr.t, est_err, "k:", lw=1, label=f"EKF position error ({lab}'s flight)")
+            arrays.append(est_err[tr.t > 2.0])
         axs[i].set_ylabel(f"{axis} error (mm)")
-        axs[i].set_ylim(*_robust_limits([tr.error[tr.t > 2.0, i] * 1000.0 for _, tr in series]))
+        axs[i].set_ylim(*_robust_limits(arrays))
     axs[0].legend(fontsize=8); axs[-1].set_xlabel("t (s)")
     axs[0].set_title(title)
     save(fig, name)
