@@ -22,6 +22,7 @@ from flightstack.trajectory import Leg, Profile
 from quadcommon import mission as mi
 from quadcommon.frames import (enu_to_ned, euler_rates, euler_to_quat, quat_enu_flu_to_ned_frd, quat_mul,
                                quat_to_euler, wrap_pi)
+from tests.test_vehicle import armed_and_airborne
 
 DT = 0.002
 
@@ -220,13 +221,7 @@ def test_euler_rates_match_the_derivative_of_the_integrated_attitude():
 
 # -- in-process flights ------------------------------------------------------------------------
 def airborne(alt=4.0):
-    v = InProcessVehicle()
-    v.run_for(0.5)
-    c = v.core.commander
-    assert c.arm(v.t, v.core.state, v.core.readiness()).ok
-    assert c.takeoff(v.t, v.core.state, alt).ok
-    assert v.run_for(20.0, until=lambda v: c.mode == Mode.HOLD)
-    return v, c
+    return armed_and_airborne(alt)
 
 
 def wp(e, n, u, accept=0.3):

@@ -11,8 +11,8 @@ actuator model), not the command; CONTROL.md measured 3-6x the error otherwise.
 
 `ReducedLeso` is the reduced-order variant for a channel whose rate is measured (the position
 channels, whose velocity the EKF estimates): it does not differentiate y twice, so the noise of
-a GPS-grade position estimate no longer reaches the disturbance estimate (README, "Flying on
-sensors").
+a GPS-grade position estimate no longer reaches the disturbance estimate (README, "Where our
+reading differs from CONTROL.md, and why": the position channels' observer, with figures).
 """
 from __future__ import annotations
 
