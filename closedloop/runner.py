@@ -9,6 +9,12 @@ By default the runner measures the plant's true state (optionally with seeded no
 control law, not an estimator. `estimator="ekf"` flies on simulated sensors (`sensors`, a profile
 name or file) and the EKF instead (closedloop.sensing). Either way the trace records the TRUE
 state as pos/vel/att and what the cascade was given as est_pos/est_vel/est_att.
+
+`failures` (quadcommon.failures.Scheduled entries) are injected at their simulated times where
+the plant process injects them: into the sensors (so only with the EKF) or the motors. The
+runner flies the cascade alone: there is no commander, so no failsafe reacts to a failure
+(no RTL, no land, no motor-failure termination); the flight shows what the estimator and the
+control law make of it.
 """
 from __future__ import annotations
 
@@ -22,6 +28,7 @@ from typing import Callable
 
 import numpy as np
 
+from quadcommon import failures as fl
 from quadcommon.airframe import Airframe, load_airframe
 from quadcommon.frames import quat_to_euler
 from flightstack.control.cascade import Cascade, LiteralCascade, Measurement, Reference, check_cascade
@@ -85,7 +92,8 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
         gains: str | CascadeGains | None = None, noise_pos_m: float = 0.0,
         noise_att_rad: float = 0.0, ground: bool = False, sensors: str | SensorProfile = "none",
         estimator: str = "truth", ekf_params: EkfParams | None = None,
-        controller_airframe: str | Airframe | None = None, meas_delay_s: float = 0.0) -> Trace:
+        controller_airframe: str | Airframe | None = None, meas_delay_s: float = 0.0,
+        failures: tuple[fl.Scheduled, ...] = ()) -> Trace:
     """Fly one closed loop. `reference` is a case name (spiral, spiral-wind, spiral-wind-noyaw,
     step, hover: it also sets the default disturbance and duration) or a function t -> Reference.
     `disturbance` is a name, a Disturbance, or None for the case's own.
@@ -102,7 +110,10 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     ground; `ground=True` adds it (z = 0, see sitl.plant).
 
     `estimator`: "truth" (the default: the plant's state, plus `noise_pos_m`/`noise_att_rad`) or
-    "ekf" (the `sensors` profile and the EKF with `ekf_params`, aligned on the initial state)."""
+    "ekf" (the `sensors` profile and the EKF with `ekf_params`, aligned on the initial state).
+
+    `failures`: Scheduled failures, each applied at the first control tick at or after its t_s
+    (sensor failures need estimator="ekf"; the battery is the flight controller's, not here)."""
     check_cascade(cascade)
     if estimator not in ESTIMATORS:
         raise ValueError(f"unknown estimator {estimator!r}; expected one of {', '.join(ESTIMATORS)}")
@@ -147,6 +158,7 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
             raise ValueError("the paper-literal mode has no sensors: it flies on the truth only")
         sensing = SensingLoop(af, sensors, seed, control_hz, ekf_params)
         sensing.start(plant.snapshot())
+    schedule = _failure_schedule(failures, sensing is not None, literal)
 
     channels = ctl.pos_channels + ctl.att_channels
     n = int(round(duration_s * control_hz))
@@ -157,6 +169,12 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
     with _cyclic_gc_paused():
         for k in range(n):
             t = k * dt
+            if schedule is not None:
+                for f in schedule.due(t):
+                    if f.unit == fl.Unit.MOTOR:
+                        plant.motors.working[f.instance - 1] = f.kind == fl.Kind.OK
+                    else:
+                        sensing.sensors.inject_failure(int(f.unit), int(f.kind), f.offset_ned_m)
             s = plant.s
             if literal:
                 meas = Measurement((s[0], s[1], s[2]), (s[6], s[7], s[8]), (s[3], s[4], s[5]),
@@ -198,8 +216,31 @@ def run(airframe: str | Airframe = "iris", cascade: str = "smc-aladrc",
                 rate_hz=control_hz, physics_hz=physics_hz, duration_s=duration_s, seed=seed,
                 disturbance=dist.describe(), gains=g.name, estimator=estimator,
                 sensors=sensing.sensors.profile.name if sensing is not None else None,
+                failures=[(e.t_s, fl.Unit(e.failure.unit).name.lower(), fl.Kind(e.failure.kind).name.lower(),
+                           e.failure.instance) for e in failures],
                 case=reference if isinstance(reference, str) else getattr(reference, "__name__", "custom"))
     return _trace(meta, status, rows)
+
+
+def _failure_schedule(failures, on_sensors: bool, literal: bool) -> fl.Schedule | None:
+    """Check a failure schedule against what this run can apply; None when it is empty."""
+    if not failures:
+        return None
+    for e in failures:
+        if not isinstance(e, fl.Scheduled):
+            raise ValueError(f"failures must be quadcommon.failures.Scheduled entries, got {e!r}")
+        f = e.failure
+        why = fl.check(f.unit, f.kind, f.instance)
+        if why:
+            raise ValueError(why)
+        if literal:
+            raise ValueError("the paper-literal mode has no motors or sensors to fail")
+        if f.unit == fl.Unit.BATTERY:
+            raise ValueError("the battery is simulated by the flight controller, which the runner does not fly")
+        if f.unit != fl.Unit.MOTOR and not on_sensors:
+            raise ValueError(f"a {fl.Unit(f.unit).name.lower()} failure needs estimator='ekf': the truth estimator "
+                             "flies on no sensors")
+    return fl.Schedule(tuple(sorted(failures, key=lambda e: e.t_s)))
 
 
 @contextmanager

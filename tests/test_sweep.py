@@ -171,7 +171,7 @@ BAD = [
     ("axes:\n  mass_scale: {normal: [1, 0.5]}\n", "can leave mass_scale's legal range: add clip"),
     ("axes:\n  mass_scale: {uniform: [-1, 1.2]}\n", "axes.mass_scale: uniform low: must be in (0, 10], got -1"),
     ("axes:\n  sensors: lidar\n", "axes.sensors: unknown sensor profile 'lidar'; expected one of truth"),
-    ("axes:\n  estimator: ekf\n", "axes.estimator: unknown estimator 'ekf'; expected one of truth"),
+    ("axes:\n  estimator: kalman\n", "axes.estimator: unknown estimator 'kalman'; expected one of truth, ekf"),
     ("axes:\n  gains.channels.x.wc: {grid: [1, -2]}\n", "axes.gains.channels.x.wc: grid: channels.x.wc: must be > 0"),
     ("axes:\n  gains.channels.x.wcc: 2\n", "channels.x.wcc: unknown key (did you mean wc?)"),
     ("axes:\n  noise_pos_m: [0, 0.01]\n", "axes.noise_pos_m: a list is ambiguous"),

@@ -77,7 +77,8 @@ def dry_run(spec, runs, store, runner: str, jobs: int) -> None:
     print(f"{len(runs)} runs ({len(todo)} to fly, {len(runs) - len(todo)} already done), {runner}; "
           f"about {duration(cpu)} of CPU, about {duration(cpu / max(1, jobs))} on {jobs} workers "
           f"({len(spec.controllers)} controllers x {len(spec.cases)} cases x {spec.draws} draws"
-          + "".join(f" x {len(a.values)} {a.name}" for a in spec.grid_axes) + ")")
+          + "".join(f" x {len(a.values)} {a.name}" for a in spec.grid_axes)
+          + (f"; {len(spec.points())} grid points after exclude" if spec.exclude else "") + ")")
 
 
 def main(argv=None) -> int:

@@ -6,7 +6,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from closedloop.sweep import analysis, engines
+from closedloop.sweep import analysis, axes, engines
 from closedloop.sweep.progress import Progress
 from closedloop.sweep.spec import Run, Spec
 from closedloop.sweep.store import Store, code_fingerprint
@@ -15,6 +15,7 @@ from closedloop.sweep.store import Store, code_fingerprint
 # closedloop.bench_sweep on the development machine: about 0.4 CPU s for a 20 s spiral)
 CPU_PER_TICK_S = 25e-6
 CPU_PER_PHYSICS_STEP_S = 8e-6
+CPU_PER_TICK_EKF_S = 45e-6          # the sensors and the EKF on top (about 0.95 CPU s for the spiral)
 SITL_WALL_PER_SIM_S = 1.0 / 12.0     # the pair at --speed max flies about 12x real time
 SITL_SETUP_S = 6.0                   # launch, readiness, upload, landing
 
@@ -34,7 +35,8 @@ def cpu_estimate_s(run: Run) -> float:
         dur = p["duration_s"] or 60.0
         return 2.0 * (SITL_SETUP_S + dur * SITL_WALL_PER_SIM_S)      # two processes
     dur = p["duration_s"]
-    one = dur * (p["rate_hz"] * CPU_PER_TICK_S + p["physics_hz"] * CPU_PER_PHYSICS_STEP_S)
+    tick = CPU_PER_TICK_S + (CPU_PER_TICK_EKF_S if axes.on_ekf(p["axes"]) else 0.0)
+    one = dur * (p["rate_hz"] * tick + p["physics_hz"] * CPU_PER_PHYSICS_STEP_S)
     return one * (2.0 if p.get("calm_twin") else 1.0)
 
 

@@ -27,7 +27,7 @@ from closedloop.sweep.worker import SITL_METRICS
 from quadcommon.config import ConfigError
 
 SITL_AXES = tuple(ax.AIRFRAME_SCALES) + ("wind_scale", "noise_pos_m", "noise_att_rad", "sensors",
-                                         "estimator", "failure", "seed")
+                                         "estimator", "failures", "seed")
 SITL_KEYWORDS = {"noise_pos_m": "--truth-noise-pos", "noise_att_rad": "--truth-noise-att"}
 FLY_TIMEOUT_S = 900.0
 

@@ -14,6 +14,8 @@ A spec (YAML; docs/sweeps.md has the full format):
       motor_tau_scale: {log-uniform: [0.5, 2.0]}
       sensors: mocap                      # a constant
       noise_pos_m: {grid: [0, 0.002]}     # a grid: every value with every draw
+    exclude:                              # grid points not to fly (all listed values must match)
+      - {sensors: [px4-gz], noise_pos_m: [0.002]}
     metrics: [rmse_m, rmse5_m]
 
 Resolution is deterministic and independent of execution order: draw i of axis A takes its value
@@ -40,7 +42,7 @@ from closedloop.sweep.worker import METRICS, TWIN_METRICS
 SCHEMA = 1                # part of every key: bump when a run's meaning changes
 KEYS = ("name", "description", "cases", "controllers", "axes", "draws", "seed", "paired", "airframe",
         "controller_model", "rate_hz", "physics_hz", "duration_s", "metrics", "primary", "compare",
-        "group_by")
+        "group_by", "exclude")
 DISTRIBUTIONS = ("uniform", "log-uniform", "normal")
 AXIS_KEYS = ("grid",) + DISTRIBUTIONS + ("clip",)
 MISSION_SUFFIXES = (".yaml", ".yml", ".plan", ".waypoints")
@@ -121,6 +123,7 @@ class Spec:
     primary: str = "rmse_m"
     compare: tuple[tuple[str, str], ...] = ()
     group_by: tuple[str, ...] = ()
+    exclude: tuple[tuple[tuple[str, tuple], ...], ...] = ()   # ((axis, values), ...) per entry
     description: str = ""
     lines: dict = field(default_factory=dict)      # field -> line, for errors found later
 
@@ -131,6 +134,15 @@ class Spec:
     @property
     def random_axes(self) -> tuple[Axis, ...]:
         return tuple(a for a in self.axes if a.random)
+
+    def excluded(self, grid: dict) -> bool:
+        """Whether a grid point is one the spec's `exclude` entries leave out."""
+        return any(all(grid.get(name) in vals for name, vals in entry) for entry in self.exclude)
+
+    def points(self) -> list[dict]:
+        """The grid points flown (every grid value combined, less the excluded ones)."""
+        grids = [[(a.name, v) for v in a.values] for a in self.grid_axes]
+        return [dict(p) for p in itertools.product(*grids) if not self.excluded(dict(p))]
 
     def error(self, key: str, problem: str) -> ConfigError:
         return ConfigError(f"{self.source}:{self.lines.get(key, 1)}: {key}: {problem}")
@@ -152,7 +164,6 @@ class Spec:
         if runner not in RUNNERS:
             raise ValueError(f"unknown runner {runner!r}")
         self.check_runner(runner)
-        grids = [[(a.name, v) for v in a.values] for a in self.grid_axes]
         consts = {a.name: a.values[0] for a in self.axes if a.kind == "const"}
         out = []
         calm_twin = any(m in TWIN_METRICS for m in self.metrics)
@@ -162,8 +173,7 @@ class Spec:
                 from closedloop.sweep.sitlrun import mission_for
                 mission = mission_for(case.name)
                 case = Case(case.name, None, hashlib.sha256(mission.read_bytes()).hexdigest()[:16])
-            for point in itertools.product(*grids):
-                grid = dict(point)
+            for grid in self.points():
                 for draw in range(self.draws):
                     for ctl in self.controllers:
                         salt = () if self.paired else (ctl.label,)
@@ -263,6 +273,8 @@ def parse_spec(s: Section, path: Path, text_sha: str = "") -> Spec:
                           f"{spec.duration_s or CASES[short[0]].duration_s:g} s (see duration_s)")
     spec.compare = _compare(s, spec)
     spec.group_by = _group_by(s, spec)
+    spec.exclude = _exclude(s, spec)
+    _check_points(s, spec)
     s.reject_unknown()
     n = len(spec.cases) * spec.draws * len(spec.controllers) * math.prod(len(a.values) for a in spec.grid_axes)
     if n > MAX_RUNS:
@@ -378,7 +390,7 @@ def _check_value(a: Section, name: str, v, what: str, presets: list):
     """One value of axis `name` (a constant, a grid entry, a range end)."""
     if name in ax.NAMED:
         table = ax.NAMED[name]
-        label = {"sensors": "sensor profile", "estimator": "estimator", "failure": "failure schedule"}[name]
+        label = ax.NAMED_LABEL[name]
         if not isinstance(v, str) or v not in table:
             raise a.error(name, f"{what}unknown {label} {v!r}; expected one of {', '.join(table)}")
         return v
@@ -455,6 +467,61 @@ def _axis(a: Section, name: str, raw, presets: list) -> Axis:
         _check_value(a, name, q, f"{kind} high: ", presets)
     sub.reject_unknown()
     return Axis(name, kind, (), (p, q), clip)
+
+
+def _exclude(s: Section, spec: Spec) -> tuple:
+    """`exclude: [{axis: value or [values], ...}, ...]`: grid points not to fly. An entry drops
+    every point whose values of all the axes it names are among the listed ones."""
+    if not s.has("exclude"):
+        return ()
+    grid = {a.name: a for a in spec.grid_axes}
+    out = []
+    for i, (v, line) in enumerate(s.items("exclude")):
+        where = f"{s.source}:{line}: exclude[{i}]"
+        if not isinstance(v, Section) or not v.keys():
+            raise ConfigError(f"{where}: must be a mapping of grid axes to values, e.g. "
+                              "{sensors: px4-gz, noise_pos_m: [0.002, 0.005]}")
+        entry = []
+        for name in v.keys():
+            if name not in grid:
+                raise v.error(name, f"not a grid axis of this spec (grid axes: "
+                              f"{', '.join(grid) or 'none'})")
+            raw = v.raw(name)
+            vals = raw if isinstance(raw, list) else [raw]
+            if not vals:
+                raise v.error(name, "must be a value or a non-empty list of values")
+            ok = []
+            for x in vals:
+                x = _check_value(v, name, x, "", []) if not ax.is_gain_axis(name) else x
+                if x not in grid[name].values:
+                    raise v.error(name, f"{x!r} is not one of the grid's values "
+                                  f"({', '.join(str(g) for g in grid[name].values)})")
+                ok.append(x)
+            entry.append((name, tuple(ok)))
+        out.append(tuple(entry))
+    return tuple(out)
+
+
+def _check_points(s: Section, spec: Spec) -> None:
+    """Refuse, naming the axis, a combination of axis values that cannot be flown as written
+    (white noise on the EKF, a sensor failure without sensors, a failure after the flight ...)."""
+    if not s.has("axes"):
+        return
+    a = s.section("axes")
+    consts = {x.name: x.values[0] for x in spec.axes if x.kind == "const"}
+    drawn = {x.name: math.nan for x in spec.random_axes}        # drawn later: taken as non-zero
+    durations = {spec.duration_s or CASES[c.name].duration_s for c in spec.cases if c.name in CASES}
+    points = spec.points()
+    if not points:
+        raise s.error("exclude", "leaves no grid point to fly")
+    for grid in points:
+        values = {**consts, **drawn, **grid}
+        for dur in sorted(durations) or [None]:
+            bad = ax.conflict(values, dur)
+            if bad:
+                axis, problem = bad
+                at = (" (at " + ", ".join(f"{k}={v}" for k, v in grid.items()) + ")") if grid else ""
+                raise a.error(axis, problem + at)
 
 
 def _leaves_range(name: str, v: float) -> bool:
