@@ -4,7 +4,8 @@ In process: control step cost per cascade, plant step cost, real-time factor of 
 End to end over UDP and MAVLink: the lockstep real-time factor of a 20 s hover-and-move flight
 at --speed max, its ratio to the in-process figure, pacing lateness at --speed 1, the time to
 upload a 500-item mission, and the wall time of `scripts/fly missions/spiral.yaml --launch
---speed max`.
+--speed max`. Then worlds of 1, 2, 4 and 8 vehicles (groundstation/bench_multi.py): the lockstep
+factor and the cost of one vehicle-step, so that the scaling shows.
 """
 from __future__ import annotations
 
@@ -146,6 +147,8 @@ def build_parser() -> Parser:
     p.add_argument("--fuzz", action="store_true",
                    help="instead: the large fuzz campaign, 200,000 hostile frames against a running pair "
                         "(groundstation/fuzz.py; about a minute)")
+    p.add_argument("--vehicles", action="store_true",
+                   help="only the figures of worlds of 1, 2, 4 and 8 vehicles (a few minutes)")
     return p
 
 
@@ -184,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fuzz campaign: {f['frames']} hostile frames in {f['wall_s']:.1f} s; pair alive: {f['alive']}, "
               f"armed: {f['armed']}")
         return 0 if f["alive"] and not f["armed"] else 1
+    if args.vehicles:
+        from groundstation import bench_multi
+        bench_multi.report()
+        return 0
     out = inprocess.report()
     if args.in_process:
         return 0
@@ -206,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  mission upload, 500 items over loopback: {up:.2f} s")
         fw = fly_spiral_wall(tmp)
         print(f"  scripts/fly missions/spiral.yaml --launch --speed max: {fw:.1f} s wall, start to finish")
+    from groundstation import bench_multi
+    bench_multi.report()
     return 0
 
 
