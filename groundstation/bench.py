@@ -6,6 +6,8 @@ at --speed max, its ratio to the in-process figure, pacing lateness at --speed 1
 upload a 500-item mission, and the wall time of `scripts/fly missions/spiral.yaml --launch
 --speed max`. Then worlds of 1, 2, 4 and 8 vehicles (groundstation/bench_multi.py): the lockstep
 factor and the cost of one vehicle-step, so that the scaling shows.
+Sweeps (closedloop/bench_sweep.py; alone with --sweep): runs per core-hour in process, the pool's
+and Ray's overhead per run against a bare serial loop, the wall time of sweeps/robustness.yaml.
 """
 from __future__ import annotations
 
@@ -141,6 +143,12 @@ def build_parser() -> Parser:
                "UDP and MAVLink with the two real processes (about a minute). Nothing is asserted.")
     p.add_argument("--in-process", action="store_true",
                    help="only the in-process figures (a few seconds; no processes started)")
+    p.add_argument("--sweep", action="store_true",
+                   help="only the sweep figures (closedloop/bench_sweep.py: runs per core-hour, the pool's and "
+                        "Ray's overhead per run, the robustness study's wall time; under a minute)")
+    p.add_argument("--robustness", action="store_true",
+                   help="the sweep figures, and fly sweeps/robustness.yaml for its wall time (implies --sweep; "
+                        "tens of minutes)")
     p.add_argument("--lossy", action="store_true",
                    help="instead: mission uploads of 10, 100 and 500 items through 10, 20 and 40 %% loss, "
                         "3 of each (groundstation/bench_lossy.py; about 20 minutes)")
@@ -191,9 +199,14 @@ def main(argv: list[str] | None = None) -> int:
         from groundstation import bench_multi
         bench_multi.report()
         return 0
+    from closedloop import bench_sweep
+    if args.sweep or args.robustness:
+        bench_sweep.report(args.robustness)
+        return 0
     out = inprocess.report()
     if args.in_process:
         return 0
+    bench_sweep.report()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         print("end to end: two processes, MAVLink over UDP on loopback, lockstep")

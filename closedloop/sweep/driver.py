@@ -15,7 +15,7 @@ from closedloop.sweep.store import Store, code_fingerprint
 # closedloop.bench_sweep on the development machine: about 0.4 CPU s for a 20 s spiral)
 CPU_PER_TICK_S = 25e-6
 CPU_PER_PHYSICS_STEP_S = 8e-6
-CPU_PER_TICK_EKF_S = 45e-6          # the sensors and the EKF on top (about 0.95 CPU s for the spiral)
+CPU_PER_TICK_EKF_S = 55e-6          # the sensors and the EKF on top (about 1.0 CPU s for the spiral)
 SITL_WALL_PER_SIM_S = 1.0 / 12.0     # the pair at --speed max flies about 12x real time
 SITL_SETUP_S = 6.0                   # launch, readiness, upload, landing
 
