@@ -111,7 +111,10 @@ class RayEngine:
         import sitl
         self._ray = ray
         # the packages themselves (groundstation for --sitl runs, which also need pymavlink)
-        env: dict = {"py_modules": [closedloop, flightstack, groundstation, quadcommon, sitl]}
+        # as folders, not module objects: a Ray Client (ray://) pickles the runtime_env, and a
+        # module object does not pickle
+        env: dict = {"py_modules": [os.path.dirname(m.__file__)
+                                    for m in (closedloop, flightstack, groundstation, quadcommon, sitl)]}
         if pip_deps:
             env["pip"] = list(PIP_DEPS)
         kw = dict(runtime_env=env, log_to_driver=False, logging_level="warning")
