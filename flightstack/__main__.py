@@ -81,6 +81,9 @@ def parse(argv):
                    help="onboard flight logs (a .tlog per armed flight, served over MAVLink's log "
                         "protocol; default $XDG_DATA_HOME/smc-ladrc-sitl/log, ~/.local/share/... without it)")
     p.add_argument("--no-log", action="store_true", help="keep no onboard flight logs")
+    p.add_argument("--profile", default=None, metavar="FILE",
+                   help="time each phase of the loop (decode, estimator, control, telemetry, waiting ...) and "
+                        "write it as JSON to FILE at exit (costs a few us per tick; off by default)")
     p.add_argument("--signing-key", default=None, metavar="HEX",
                    help="MAVLink 2 signing key (64 hex digits): refuse unsigned GCS packets")
     args = p.parse_args(argv)

@@ -9,6 +9,7 @@ parameter file), autostart.py (--autostart), mavlink/gcs.py (the GCS links), cor
 """
 from __future__ import annotations
 
+import json
 import select
 import signal
 import sys
@@ -31,6 +32,7 @@ from flightstack.mavlink.simlink import DENIED_SYSTEM_ID, SensorTick, SimAck
 from flightstack.paramfile import ParamFile
 from flightstack.params import build_registry
 from flightstack.simport import SimPort
+from quadcommon.profiling import Profile
 
 PROG = "flightstack"
 EXIT_BAD_ARGS = 2
@@ -77,6 +79,8 @@ class FlightController:
         self.exit_code = 0
         self.stale_ticks = 0                # HIL_SENSORs dropped: not the step the lockstep owes us
         self._bad_tick_logged = -1e9
+        self._select = select.select        # an attribute, so that --profile can time the waits
+        self.profile: Profile | None = None
 
     # -- the sim link --------------------------------------------------------------------
     def on_values(self, values, now: float) -> None:
@@ -121,6 +125,8 @@ class FlightController:
             return
         if not sim.connected:
             log(f"plant connected; control at {self.args.rate_hz:g} Hz")
+            if self.profile is not None:
+                self.profile.start()        # from the first step, as the plant counts
         sim.tick_heard(now)
         wall = WallFacts(self.gcs.gcs_lost(now), 0.0 if self.arm_wall is None else now - self.arm_wall,
                          self.core.offboard.update_fresh(now))
@@ -178,6 +184,9 @@ class FlightController:
             f"(sim link from port {sim.local_port}); GCS links: {links}")
         gcs_socks = {link.sock: link for link in self.gcs.links}
         socks = [sim.sock] + list(gcs_socks)
+        if getattr(self.args, "profile", None):
+            self._instrument()
+        select_ = self._select
         sim_timeout = self.args.sim_timeout
         connect_timeout = self.args.connect_timeout
         started = time.monotonic()
@@ -202,7 +211,7 @@ class FlightController:
                     spun = True
             timeout = 0.0 if spun or self.gcs.params.streams or self.gcs.logproto.busy else 0.1
             try:
-                ready, _, _ = select.select(socks, [], [], timeout)
+                ready, _, _ = select_(socks, [], [], timeout)
             except InterruptedError:
                 continue
             now = time.monotonic()
@@ -219,6 +228,36 @@ class FlightController:
                 self.gcs.flush_logs(now)
             self.gcs.mission.poll(now)
         return self.exit_code
+
+    def _instrument(self) -> None:
+        """--profile FILE: shadow the loop's parts with timed wrappers (quadcommon.profiling),
+        so that a run without it executes none of this. On the critical path, between the
+        plant's datagram and our answer: decode, estimator, control, encode, send; after the
+        answer, while the plant integrates: telemetry (streams, events, parameter lists); around
+        the ticks: GCS handling and waiting (polling and select)."""
+        prof = self.profile = Profile(time.perf_counter)
+        core, sim, gcs = self.core, self.sim, self.gcs
+        prof.patch(sim.codec, "decode", "decode")
+        for name in ("on_imu", "on_gps", "on_truth"):
+            prof.patch(core, name, "estimator")
+        prof.patch(core, "tick", "control")
+        prof.patch(sim.codec, "actuators", "encode")
+        prof.patch(sim, "send", "send")
+        prof.patch(gcs, "on_tick", "telemetry")
+        for name in ("poll", "flush_params", "flush_logs", "heartbeat_floor"):
+            prof.patch(gcs, name, "GCS handling")
+        prof.patch(gcs.mission, "poll", "GCS handling")
+        prof.patch(sim, "spin", "wait for the plant")
+        prof.patch(self, "_select", "wait for the plant")
+
+    def write_profile(self, path: str) -> None:
+        data = dict(self.profile.report(self.core.ticks), process="flightstack", sim_time_s=self.core.time_us * 1e-6)
+        try:
+            with open(path, "w", encoding="utf-8") as f:
+                json.dump(data, f, indent=2)
+                f.write("\n")
+        except OSError as exc:
+            log(f"error: cannot write the profile to {path}: {exc.strerror or exc}")
 
     def summary(self) -> str:
         c = self.core
@@ -249,5 +288,7 @@ def main(args) -> int:
         code = fc.run()
     finally:
         fc.close()
+        if fc.profile is not None:
+            fc.write_profile(args.profile)
     log(fc.summary())
     return code

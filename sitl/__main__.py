@@ -92,6 +92,9 @@ def build_parser() -> Parser:
     p.add_argument("--fc-timeout", type=positive_float, default=5.0, metavar="SECONDS",
                    help="wall seconds without the awaited actuator message before giving up (default 5)")
     p.add_argument("--stats", metavar="FILE", help="write run statistics as JSON to FILE at exit")
+    p.add_argument("--profile", action="store_true",
+                   help="time each phase of the lockstep step (physics, sensors, codec, waiting) into "
+                        "--stats' \"profile\" (costs a few us per step; off by default)")
     p.add_argument("--truth-out", action="append", default=[], metavar="URL",
                    help="send the ground truth (HIL_STATE_QUATERNION + LOCAL_POSITION_NED) to this UDP "
                         "address, udpout:HOST:PORT; repeatable. The flight controller never reads it")
@@ -154,7 +157,7 @@ def options(args: argparse.Namespace) -> app.Options:
         seed=args.seed, port=args.port, physics_hz=args.physics_hz, speed=args.speed,
         home=args.home, gps_warmup_s=args.gps_warmup,
         sensors=load_profile("none" if args.no_noise else args.sensors),
-        fc_timeout_s=args.fc_timeout, stats_path=args.stats,
+        fc_timeout_s=args.fc_timeout, stats_path=args.stats, profile=args.profile,
         truth_out=tuple(truth_addr(u) for u in args.truth_out), truth_hz=args.truth_hz,
         failures=failures.get(0, ()), fleet=tuple(fleet))
 

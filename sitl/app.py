@@ -55,6 +55,7 @@ from typing import TextIO
 from quadcommon import instances
 from quadcommon.airframe import Airframe
 from quadcommon.geodesy import DEFAULT_HOME, Home
+from quadcommon.profiling import Profile
 from sitl.disturbances import Disturbance
 from sitl.pacing import Pacer
 from sitl.plant import Plant, Status
@@ -124,6 +125,7 @@ class Options:
     truth_hz: float = 50.0
     failures: tuple[fl.Scheduled, ...] = ()          # failures to inject at simulated times
     fleet: tuple[VehicleOptions, ...] = ()
+    profile: bool = False                            # time each phase of the step (--profile)
 
     def vehicles(self) -> tuple[VehicleOptions, ...]:
         return self.fleet or (VehicleOptions(self.home, self.seed, self.port, self.failures),)
@@ -504,6 +506,7 @@ class PlantProcess:
         self.spin_s = SPIN_S if opts.speed is None else 0.0
         self.steps = 0                      # control steps completed (actuators applied)
         self.pacer: Pacer | None = None
+        self.profile: Profile | None = None
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
 
@@ -613,6 +616,8 @@ class PlantProcess:
         self.pacer = pacer = Pacer(opts.speed, period_us * 1e-6)
         rlist = [v.sock for v in vehicles]
         single = len(vehicles) == 1
+        if opts.profile:
+            self._instrument()
         serve = vehicles[0].serve if single else self._serve_between_steps
         exchange = self._exchange_one if single else self._exchange_all
         v0 = vehicles[0]
@@ -624,6 +629,8 @@ class PlantProcess:
         out = v0                            # the truth output leaves from vehicle 0's socket
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
+        if self.profile:
+            self.profile.start()
         pacer.start(0.0)
         again = False                       # step 0 again, for new claimants
         while True:
@@ -682,6 +689,26 @@ class PlantProcess:
                     if impact:
                         self._report((impact,))
             self.steps += 1
+
+    def _instrument(self) -> None:
+        """--profile: shadow the step's parts with timed wrappers (quadcommon.profiling), so
+        that a run without it executes none of this. Waiting for the flight controller is the
+        exchange's own time and its receive calls; the pacer's wait is pacing."""
+        prof = self.profile = Profile(time.perf_counter)
+        for v in self.vehicles:
+            prof.patch(v.plant, "step", "physics")
+            prof.patch(v.plant, "snapshot", "sensors")
+            for name in ("gps_due", "truth", "inertial"):
+                prof.patch(v.sensors, name, "sensors")
+            prof.patch(v.encoder, "step", "encode")
+            prof.patch(v, "send", "send")
+            prof.patch(v, "recv", "wait for the flight controller")
+            prof.patch(v.decoder, "decode", "decode")
+            prof.patch(v, "handle", "handle answer")
+        for name in ("_exchange_one", "_exchange_all"):
+            prof.patch(self, name, "wait for the flight controller")
+        prof.patch(self, "_truth_datagram", "truth output")
+        prof.patch(self.pacer, "wait", "pacing")
 
     def _truth_datagram(self, t_us: int) -> bytes:
         """Every vehicle's HIL_STATE_QUATERNION + LOCAL_POSITION_NED (from its system id), and
@@ -898,6 +925,7 @@ class PlantProcess:
             "dropped": total("dropped"),
             "rejected": total("rejected"),
             "vehicle_count": n,
+            "profile": self.profile.report(steps) if self.profile else None,
             # the world's step cost shared out: what one more vehicle costs the plant
             "plant_busy_per_vehicle_step_us": busy / steps / n * 1e6 if steps else None,
             "collisions": {

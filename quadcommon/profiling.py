@@ -1,0 +1,81 @@
+"""Where a process's wall time goes, by phase: the `--profile` option of both processes.
+
+The profiler is not in the hot path unless asked for: a process that profiles replaces a few
+bound methods of its own objects (an instance attribute shadows the class's method) with timed
+wrappers made here, before its loop starts; a process that does not runs its code untouched.
+
+Time is attributed exclusively: at every moment exactly one phase is charged, the innermost
+wrapped call running, or `other` outside all of them. So the phases add up to the wall time
+from `start()` to `report()`, and a nested phase (decoding inside a wait loop, say) is not
+counted twice. Each wrapped call costs two clock reads and a Python frame, about 0.3 us here:
+with a dozen per step that is a few microseconds of a step of a hundred or more, and the
+report carries the count of wrapped calls so that the overhead can be estimated.
+
+This module is pure: the clock is injected (the processes pass time.perf_counter).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+OTHER = "other"
+
+
+class Profile:
+    """Exclusive wall time and call counts per phase."""
+
+    def __init__(self, clock: Callable[[], float]):
+        self.clock = clock
+        self.seconds: dict[str, float] = {OTHER: 0.0}
+        self.calls: dict[str, int] = {OTHER: 0}
+        self._stack = [OTHER]
+        self._mark = clock()
+        self._start = self._mark
+
+    def start(self) -> None:
+        """Forget everything so far: measure from now (the first lockstep step, say)."""
+        for k in self.seconds:
+            self.seconds[k] = 0.0
+            self.calls[k] = 0
+        self._mark = self._start = self.clock()
+
+    def wrap(self, fn: Callable, phase: str) -> Callable:
+        """`fn`, charging its time (less that of wrapped calls inside it) to `phase`."""
+        self.seconds.setdefault(phase, 0.0)
+        self.calls.setdefault(phase, 0)
+        clock, seconds, calls, stack = self.clock, self.seconds, self.calls, self._stack
+        prof = self
+
+        def timed(*args, **kwargs):
+            now = clock()
+            seconds[stack[-1]] += now - prof._mark
+            stack.append(phase)
+            prof._mark = now
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                now = clock()
+                seconds[phase] += now - prof._mark
+                calls[phase] += 1
+                stack.pop()
+                prof._mark = now
+        timed.__wrapped__ = fn
+        return timed
+
+    def patch(self, obj, name: str, phase: str) -> None:
+        """Shadow `obj.name` (a bound method) with its timed wrapper."""
+        setattr(obj, name, self.wrap(getattr(obj, name), phase))
+
+    def report(self, steps: int) -> dict:
+        """{"wall_s", "steps", "wrapped_calls", "per_step_us": {phase: us}} from start() to now."""
+        now = self.clock()
+        seconds = dict(self.seconds)
+        seconds[self._stack[-1]] += now - self._mark
+        wall = now - self._start
+        n = max(steps, 1)
+        return {
+            "wall_s": wall,
+            "steps": steps,
+            "wrapped_calls": sum(self.calls.values()),
+            "per_step_us": {k: v / n * 1e6 for k, v in sorted(seconds.items(), key=lambda kv: -kv[1])},
+            "calls_per_step": {k: c / n for k, c in self.calls.items() if k != OTHER},
+        }
