@@ -39,6 +39,7 @@ EXIT_BAD_ARGS = 2
 EXIT_SIM_LOST = 3
 FIRST_TICK_MAX_US = 3_600_000_000   # the lockstep starts at t = 0; a first step later than this is not believed
 BAD_TICK_LOG_INTERVAL_S = 5.0
+SERVE_S = 0.001                     # at --speed max, the GCS side is served this often (wall time)
 
 
 def log(msg: str) -> None:
@@ -190,8 +191,19 @@ class FlightController:
         sim_timeout = self.args.sim_timeout
         connect_timeout = self.args.connect_timeout
         started = time.monotonic()
+        serve_at = 0.0                      # the wall time of the next round of the GCS side
         while not self.stop:
             now = time.monotonic()
+            if now < serve_at and sim.fast:
+                # At --speed max, between two ticks the next HIL_SENSOR is a few tens of
+                # microseconds away: take it first, and serve the GCS links and the link timers
+                # (a select() and a few checks, ~10 us) once per SERVE_S of wall time rather than
+                # after every tick. Each tick's own telemetry still goes out in on_tick.
+                values = sim.spin(now)
+                if values is not None:
+                    self.on_values(values, time.monotonic())
+                    continue
+            serve_at = now + SERVE_S
             if sim.hello_due(now):
                 sim.hello(now)
             if not sim.connected and connect_timeout and now - started > connect_timeout:

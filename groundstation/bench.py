@@ -1,18 +1,26 @@
 """scripts/bench: speed figures, printed (never asserted: they depend on the machine).
 
-In process: control step cost per cascade, plant step cost, real-time factor of the spiral.
-End to end over UDP and MAVLink: the lockstep real-time factor of a 20 s hover-and-move flight
-at --speed max, its ratio to the in-process figure, pacing lateness at --speed 1, the time to
-upload a 500-item mission, and the wall time of `scripts/fly missions/spiral.yaml --launch
---speed max`. Then worlds of 1, 2, 4 and 8 vehicles (groundstation/bench_multi.py): the lockstep
-factor and the cost of one vehicle-step, so that the scaling shows.
+In process: control step cost per cascade, plant step cost, real-time factor of the spiral,
+the EKF's cost per control tick, and the in-process spiral with the sensors and the EKF.
+End to end over UDP and MAVLink (groundstation/bench_profile.py): the lockstep factor of the
+spiral mission with the EKF in the loop and a ground station attached, its share of the
+in-process loop with the EKF, and a bare ping-pong ceiling measured in the same run; pacing
+lateness at --speed 1, the time to upload a 500-item mission, and the wall time of `scripts/fly
+missions/spiral.yaml --launch --speed max`. Then worlds of 1, 2, 4 and 8 vehicles
+(groundstation/bench_multi.py): the lockstep factor and the cost of one vehicle-step, so that
+the scaling shows.
 Sweeps (closedloop/bench_sweep.py; alone with --sweep): runs per core-hour in process, the pool's
 and Ray's overhead per run against a bare serial loop, the wall time of sweeps/robustness.yaml.
+A summary against issue 10's targets closes the run.
+
+`--profile` flies the spiral with both processes profiled and prints where each step's time
+goes; `--soak` runs the 30-minute soak (groundstation/bench_soak.py, a few minutes).
 """
 from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -157,6 +165,16 @@ def build_parser() -> Parser:
                         "(groundstation/fuzz.py; about a minute)")
     p.add_argument("--vehicles", action="store_true",
                    help="only the figures of worlds of 1, 2, 4 and 8 vehicles (a few minutes)")
+    p.add_argument("--profile", action="store_true",
+                   help="instead: fly the spiral with both processes profiled and print where each 2 ms "
+                        "step's time goes, beside the in-process loop (groundstation/bench_profile.py; "
+                        "under a minute)")
+    p.add_argument("--soak", action="store_true",
+                   help="instead: 30 minutes simulated at --speed max with a ground station attached; the "
+                        "real-time factor of the first and last tenth and both processes' RSS growth "
+                        "(groundstation/bench_soak.py; 1800 s / the lockstep factor of wall time)")
+    p.add_argument("--no-vehicles", action="store_true",
+                   help="leave out the worlds of several vehicles (they take a few minutes)")
     return p
 
 
@@ -203,18 +221,42 @@ def main(argv: list[str] | None = None) -> int:
     if args.sweep or args.robustness:
         bench_sweep.report(args.robustness)
         return 0
+    from groundstation import bench_profile as bp
+    if args.soak:
+        from groundstation import bench_soak
+        bench_soak.report()
+        return 0
+    if args.profile:
+        with tempfile.TemporaryDirectory() as d:
+            inproc = bp.inprocess_ekf_step_us()
+            ping = bp.ping_pong()
+            flight = bp.spiral_flight(Path(d), profile=True)
+        print(f"spiral mission at --speed max, EKF, ground station attached, both processes profiled: "
+              f"{flight['rtf']:.1f}x real time (the profile costs a little; ping-pong ceiling "
+              f"{ping['ceiling']:.0f}x, round trip {ping['rtt_us']:.1f} us)")
+        bp.print_profile(flight, inproc)
+        return 0
     out = inprocess.report()
+    from closedloop import bench_ekf
+    ekf = bench_ekf.main()
+    inproc = bp.inprocess_ekf_step_us()
+    print(f"  in-process spiral with the px4-gz sensors and the EKF: {inproc['step_us']:.1f} us per 2 ms step, "
+          f"{inproc['rtf']:.1f}x real time")
     if args.in_process:
         return 0
     bench_sweep.report()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         print("end to end: two processes, MAVLink over UDP on loopback, lockstep")
-        ls = lockstep_rtf(tmp)
-        ratio = ls["rtf"] / out["smc-aladrc"]["inprocess_rtf"]
-        print(f"  hover-and-move flight ({ls['flight_s']:.1f} s simulated) at --speed max: {ls['rtf']:.1f}x real time "
-              f"({ratio * 100:.0f} % of the in-process figure); per 2 ms step the plant is busy "
-              f"{ls['plant_busy_us']:.0f} us and waits {ls['fc_wait_us']:.0f} us for the flight controller")
+        ping = bp.ping_pong()
+        print(f"  bare ping-pong, raw datagrams between two Python processes polling as the pair does: round "
+              f"trip {ping['rtt_us']:.1f} us, a ceiling of {ping['ceiling']:.0f}x with zero compute")
+        ls = bp.spiral_flight(tmp)
+        ratio = ls["rtf"] / inproc["rtf"]
+        print(f"  spiral mission from autostart, EKF, ground station attached ({ls['flight_s']:.1f} s simulated) at "
+              f"--speed max: {ls['rtf']:.1f}x real time ({ratio * 100:.0f} % of the in-process loop with the EKF); "
+              f"per 2 ms step the plant is busy {ls['plant_busy_us']:.0f} us and waits {ls['fc_wait_us']:.0f} us "
+              "for the flight controller")
         pc = pacing_at_speed_1(tmp)
         print(f"  --speed 1: control-tick lateness p50 {pc['p50_ms']:.3f} ms, p99 {pc['p99_ms']:.3f} ms, "
               f"missed {pc['missed'] * 100:.2f} % of ticks (later than one period), {pc['slips']} re-anchors, "
@@ -225,9 +267,22 @@ def main(argv: list[str] | None = None) -> int:
         up = upload_500(tmp)
         print(f"  mission upload, 500 items over loopback: {up:.2f} s")
         fw = fly_spiral_wall(tmp)
-        print(f"  scripts/fly missions/spiral.yaml --launch --speed max: {fw:.1f} s wall, start to finish")
-    from groundstation import bench_multi
-    bench_multi.report()
+        print(f"  scripts/fly missions/spiral.yaml --launch --speed max (--quiet --no-plots): {fw:.1f} s wall, "
+              "start to exit")
+    if not args.no_vehicles:
+        from groundstation import bench_multi
+        bench_multi.report()
+    load = os.getloadavg()
+    print(f"summary (issue 10's targets; load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on "
+          f"{os.cpu_count()} cores):")
+    rows = [("lockstep factor, spiral, EKF, ground station attached", f"{ls['rtf']:.1f}x", ">= 20x (goal 30x)"),
+            ("... as a share of the in-process loop with the EKF", f"{ratio * 100:.0f} %", ">= 40 %"),
+            ("ping-pong ceiling (raw datagrams), same run", f"{ping['ceiling']:.0f}x", "reference"),
+            ("EKF per control tick, all fusion amortised", f"{ekf['ekf_all_fusion_us']:.1f} us", "<= 30 us"),
+            ("soak: first and last tenth, RSS growth", "scripts/bench --soak", "within 10 %, < 10 MB"),
+            ("scripts/fly missions/spiral.yaml --launch --speed max", f"{fw:.1f} s", "<= 4 s")]
+    for name, got, target in rows:
+        print(f"  {name:58s} {got:>22s}   {target}")
     return 0
 
 
