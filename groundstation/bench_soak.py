@@ -17,6 +17,7 @@ asserted.
 """
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -78,8 +79,12 @@ def soak(tmp: Path, duration_s: float = SOAK_S, out=sys.stdout) -> dict:
             t = gcs.sim_time
             samples.append((time.monotonic(), t, rss_mb(plant), rss_mb(fc)))
             if t >= next_report:
-                out.write(f"  soak: t={t:7.1f} s simulated, RSS plant {samples[-1][2]:.1f} MB, flight "
-                          f"controller {samples[-1][3]:.1f} MB\n")
+                rate = ""
+                if next_report > 0.0:
+                    a = _at(samples, next_report - duration_s / 10.0)
+                    rate = f", {(t - a[1]) / (samples[-1][0] - a[0]):.1f}x over the last tenth"
+                out.write(f"  soak: t={t:7.1f} s simulated{rate}, RSS plant {samples[-1][2]:.1f} MB, flight "
+                          f"controller {samples[-1][3]:.1f} MB, load average {os.getloadavg()[0]:.1f}\n")
                 out.flush()
                 next_report += duration_s / 10.0
             if t >= duration_s:
@@ -104,7 +109,11 @@ def figures(samples, duration_s: float) -> dict:
     b0, b1 = _at(live, duration_s - tenth), live[-1]
     first = (a1[1] - a0[1]) / (a1[0] - a0[0])
     last = (b1[1] - b0[1]) / (b1[0] - b0[0])
-    return dict(first_rtf=first, last_rtf=last, ratio=last / first, sim_s=b1[1], wall_s=b1[0] - a0[0],
+    tenths = []
+    for k in range(10):
+        p, q = _at(live, k * tenth) if k else a0, (_at(live, (k + 1) * tenth) if k < 9 else b1)
+        tenths.append((q[1] - p[1]) / (q[0] - p[0]))
+    return dict(first_rtf=first, last_rtf=last, ratio=last / first, tenths=tenths, sim_s=b1[1], wall_s=b1[0] - a0[0],
                 plant_rss_mb=(a0[2], a1[2], b1[2]), fc_rss_mb=(a0[3], a1[3], b1[3]),
                 plant_growth_mb=b1[2] - a1[2], fc_growth_mb=b1[3] - a1[3],
                 plant_growth_all_mb=b1[2] - a0[2], fc_growth_all_mb=b1[3] - a0[3])
@@ -117,6 +126,7 @@ def report(duration_s: float = SOAK_S, out=sys.stdout) -> dict:
     out.write(f"  real-time factor, first tenth {f['first_rtf']:.1f}x, last tenth {f['last_rtf']:.1f}x: "
               f"last / first = {f['ratio']:.3f} (target within 10 %); {f['sim_s']:.0f} s simulated in "
               f"{f['wall_s']:.0f} s of wall time\n")
+    out.write("  every tenth: " + ", ".join(f"{x:.1f}x" for x in f["tenths"]) + "\n")
     for name, key in (("plant", "plant"), ("flight controller", "fc")):
         r0, r1, r2 = f[f"{key}_rss_mb"]
         out.write(f"  RSS {name}: {r0:.1f} MB at the start, {r1:.1f} MB after the first tenth, {r2:.1f} MB at "
