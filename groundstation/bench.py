@@ -67,23 +67,6 @@ def _pair(tmp: Path, speed: str, **kw):
     return sitl, gcs, stats
 
 
-def lockstep_rtf(tmp: Path) -> dict:
-    """Autostart the hover-and-move mission at --speed max; the plant's own count of simulated
-    and wall time from the first step to the landing."""
-    mission = tmp / "bench.yaml"
-    mission.write_text(HOVER_AND_MOVE)
-    sitl, gcs, stats = _pair(tmp, "max", autostart=str(mission))
-    try:
-        gcs.wait_text("Mission finished", timeout=120)
-        t_end = gcs.sim_time
-    finally:
-        gcs.close()
-        sitl.stop()
-    s = json.loads(stats.read_text())
-    return dict(flight_s=t_end, rtf=s["real_time_factor"], steps=s["steps"],
-                plant_busy_us=s["plant_busy_per_step_us"], fc_wait_us=s["fc_wait_per_step_us"])
-
-
 def pacing_at_speed_1(tmp: Path, seconds: float = 8.0) -> dict:
     sitl, gcs, stats = _pair(tmp, "1")
     try:
