@@ -693,7 +693,8 @@ class PlantProcess:
     def _instrument(self) -> None:
         """--profile: shadow the step's parts with timed wrappers (quadcommon.profiling), so
         that a run without it executes none of this. Waiting for the flight controller is the
-        exchange's own time and its receive calls; the pacer's wait is pacing."""
+        exchange's own time, its polls included (they are not wrapped one by one: at --speed
+        max there are dozens a step); the pacer's wait is pacing."""
         prof = self.profile = Profile(time.perf_counter)
         for v in self.vehicles:
             prof.patch(v.plant, "step", "physics")
@@ -702,7 +703,6 @@ class PlantProcess:
                 prof.patch(v.sensors, name, "sensors")
             prof.patch(v.encoder, "step", "encode")
             prof.patch(v, "send", "send")
-            prof.patch(v, "recv", "wait for the flight controller")
             prof.patch(v.decoder, "decode", "decode")
             prof.patch(v, "handle", "handle answer")
         for name in ("_exchange_one", "_exchange_all"):
