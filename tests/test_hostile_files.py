@@ -3,11 +3,11 @@ WPL, parameter files, airframes, gain presets, disturbances) goes through quadco
 bounded reader; each hostile file must give one line naming FILE:LINE, within a second and in
 bounded memory, and the processes must exit 2 with that line. Before the fix 39 of the red
 team's 161 files gave tracebacks, and a 487-byte file grew to 3.5 GB."""
+import os
 import re
-import resource
 import subprocess
 import sys
-import time
+import threading
 
 import pytest
 
@@ -179,20 +179,29 @@ def test_the_processes_exit_2_with_one_line_naming_file_and_line(files):
     procs = []
     for args, name in PROCESS_CASES:
         path = files[name][0]
-        procs.append((name, path, time.monotonic(), subprocess.Popen(
+        procs.append((name, path, subprocess.Popen(
             [sys.executable, *args, str(path)], cwd=ROOT, stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE, text=True)))
+    # a child that hangs is killed, which fails its exit-code check below
+    watchdog = threading.Timer(60.0, lambda: [p.kill() for _, _, p in procs if p.poll() is None])
+    watchdog.start()
     try:
-        for name, path, t0, p in procs:
-            _, err = p.communicate(timeout=60)
+        for name, path, p in procs:
+            err = p.stderr.read()                     # to EOF: the child has exited
+            # reaped here rather than by Popen, for this child's own peak memory (the session's
+            # RUSAGE_CHILDREN would be the largest of every child any test ever started)
+            _, status, usage = os.wait4(p.pid, 0)
+            p.returncode = os.waitstatus_to_exitcode(status)
             assert p.returncode == 2, (name, p.returncode, err)
             lines = [l for l in err.splitlines() if l.strip()]
             assert len(lines) == 1 and "Traceback" not in err, (name, err)
             assert f"{path}:" in lines[0] and re.search(rf"{re.escape(str(path))}:\d+: ", lines[0]), (name, lines)
+            # each would have grown to gigabytes before the fix
+            assert usage.ru_maxrss < 400_000, (name, usage.ru_maxrss)   # kB
     finally:
-        for _, _, _, p in procs:
-            if p.poll() is None:
+        watchdog.cancel()
+        for _, _, p in procs:
+            if p.returncode is None:
                 p.kill()
                 p.wait()
-    # 11 interpreters on 2 cores; each would have grown to gigabytes before the fix
-    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 400_000   # kB
+            p.stderr.close()
