@@ -88,6 +88,7 @@ class FlightCore:
         self._ekf_params = ekf_params(params)
         self.estimator.set_params(self._ekf_params)
         self._params_version = params.version
+        self._disarmed_version = params.version   # the registry version the EKF and cascade kind were built from
         self._flight_seen = 0
         self._arms_seen = 0
         self.gps: GpsFix | None = None
@@ -265,7 +266,10 @@ class FlightCore:
             self.battery.configure(p.get("BAT_CAPACITY"), int(p.get("BAT_N_CELLS")))
         cmd = self.commander
         just_armed, self._arms_seen = cmd.arms != self._arms_seen, cmd.arms
-        if not cmd.armed or just_armed:
+        # EkfParams and the cascade kind are functions of the registry only: rebuild them only
+        # when it has changed since they were last built (it bumps `version` on every change)
+        if (not cmd.armed or just_armed) and p.version != self._disarmed_version:
+            self._disarmed_version = p.version
             ekf = ekf_params(p)
             if ekf != self._ekf_params:
                 self._ekf_params = ekf
