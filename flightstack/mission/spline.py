@@ -3,13 +3,14 @@ acceleration) so that sampling it every control tick costs microseconds.
 
 scipy fits it once (not-a-knot ends with four points or more, natural ends with three, a
 straight line with two); the per-tick evaluation is a bisection and three Horner steps.
+scipy.interpolate is imported by the first fit, not with this module: it costs about half a
+second, and a flight controller that flies no spline never needs it.
 """
 from __future__ import annotations
 
 from bisect import bisect_right
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 
 class TimedSpline:
@@ -26,6 +27,7 @@ class TimedSpline:
             coeffs[2, 0] = v
             coeffs[3, 0] = p[0]
         else:
+            from scipy.interpolate import CubicSpline     # (module docstring: lazily)
             bc = "not-a-knot" if len(t) >= 4 else "natural"
             coeffs = CubicSpline(t, p, bc_type=bc, axis=0).c     # shape (4, n-1, 3)
         self.t = [float(x) for x in t]
