@@ -42,7 +42,8 @@ SENSOR_LOST_US = 500_000         # a sensor whose HIL_SENSOR fields stay stale t
 GPS_LOST_US = 500_000            # no GPS fix this long (5 missed at 10 Hz): GPS lost
 # HIL_SENSOR_UPDATED_FLAGS of each sensor (MAVLink common)
 SENSOR_FIELDS = {"accelerometer": 0x007, "gyroscope": 0x038, "magnetometer": 0x1C0, "barometer": 0x200 | 0x800}
-_AIDING_SOURCE = {"magnetometer": Source.MAG, "barometer": Source.BARO}
+_SENSOR_FIELDS = tuple(SENSOR_FIELDS.items())
+_MAG_BITS, _BARO_BITS = SENSOR_FIELDS["magnetometer"], SENSOR_FIELDS["barometer"]
 # Without a gyroscope there is no attitude: the motors share one thrust, a little under hover,
 # until the vehicle must be down (PX4's and Betaflight's blind "descend")
 BLIND_THRUST_FRACTION = 0.9
@@ -120,11 +121,14 @@ class FlightCore:
             free = cmd.flying and st is not None and st.pos_enu_m[2] - cmd.ground_z > FORCE_MODEL_MIN_AGL_M
             self.estimator.set_assumed_force((0.0, 0.0, self.cascade.thrust_accel) if free else None)
         self.imu = s
-        for name, bits in SENSOR_FIELDS.items():
-            if s.fields_updated & bits == bits:
-                self._sensor_seen_us[name] = s.time_us
-        if s.fields_updated & 0x007 == 0x007 and finite(s.accel_frd_m_s2):
-            self.vibration.update(s.accel_frd_m_s2)
+        fu, seen, t_us = s.fields_updated, self._sensor_seen_us, s.time_us
+        for name, bits in _SENSOR_FIELDS:
+            if fu & bits == bits:
+                seen[name] = t_us
+        if fu & 0x007 == 0x007:
+            a = s.accel_frd_m_s2
+            if finite(a):
+                self.vibration.update(a)
         self.estimator.on_imu(s)
 
     def on_gps(self, fix: GpsFix) -> None:
@@ -167,22 +171,24 @@ class FlightCore:
             moved = flying and dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2] >= GYRO_MOVED_RAD_S * GYRO_MOVED_RAD_S
             if self._stuck("gyroscope", chk.imu("gyroscope", s.gyro_frd_rad_s, moved)):
                 drop |= 0x038
-        for name, value in (("magnetometer", s.mag_frd_gauss), ("barometer", (s.abs_pressure_hpa, s.pressure_alt_m))):
-            bits = SENSOR_FIELDS[name]
-            if fu & bits == bits and self._stuck(name, chk.aiding(name, value, self.estimator.rejecting(_AIDING_SOURCE[name]))):
-                drop |= bits
+        if fu & _MAG_BITS == _MAG_BITS and self._stuck("magnetometer", chk.aiding(
+                "magnetometer", s.mag_frd_gauss, self.estimator.rejecting(Source.MAG))):
+            drop |= _MAG_BITS
+        if fu & _BARO_BITS == _BARO_BITS and self._stuck("barometer", chk.aiding(
+                "barometer", (s.abs_pressure_hpa, s.pressure_alt_m), self.estimator.rejecting(Source.BARO))):
+            drop |= _BARO_BITS
         return s._replace(fields_updated=fu & ~drop) if drop else s
 
     def _stuck(self, name: str, stale: bool) -> bool:
         """Report a sensor's stuck/unstuck transitions; pass `stale` through."""
-        was = name in self._stuck_reported
-        if stale != was:
-            if stale:
-                self._stuck_reported.add(name)
-                self.events.append(Event(Severity.CRITICAL, f"{name.capitalize() if name != 'gps' else 'GPS'} stuck "
-                                         "(the same reading over and over): ignoring it"))
-            else:
-                self._stuck_reported.discard(name)
+        if stale == (name in self._stuck_reported):
+            return stale                         # no transition (nearly every sample)
+        if stale:
+            self._stuck_reported.add(name)
+            self.events.append(Event(Severity.CRITICAL, f"{name.capitalize() if name != 'gps' else 'GPS'} stuck "
+                                     "(the same reading over and over): ignoring it"))
+        else:
+            self._stuck_reported.discard(name)
         return stale
 
     def sensors_lost(self) -> tuple[str, ...]:

@@ -67,8 +67,19 @@ class StuckCheck:
     def imu(self, name: str, value, moved: bool) -> bool:
         """A gyroscope or accelerometer reading, and whether the actuator model says it must
         have changed since it last did (module docstring); True if that sensor is stale."""
-        n = self._rep[name].add(value)
-        return self._mark(name, n > 0 and (name in self.stale or (moved and n >= IMU_REPEATS)))
+        r = self._rep[name]                  # _Repeats.add and _mark, inline: every IMU sample
+        if value == r.last:
+            n = r.count = r.count + 1
+        else:
+            r.last, r.count = value, 0
+            self.stale.discard(name)
+            return False
+        stale = name in self.stale or (moved and n >= IMU_REPEATS)
+        if stale:
+            self.stale.add(name)
+        else:
+            self.stale.discard(name)
+        return stale
 
     def aiding(self, name: str, value, rejected: bool, moving: bool = False) -> bool:
         """A GPS, baro or mag reading and whether the estimator rejected that sensor's last

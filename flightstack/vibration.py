@@ -25,17 +25,26 @@ class VibrationMonitor:
         self._started = False
 
     def update(self, accel_frd_m_s2) -> None:
+        """One accelerometer sample. Written out per axis (it runs every IMU sample); the
+        arithmetic is the same per axis as a loop's."""
         lp, ms, a_lp, a_ms = self._lp, self._ms, self._a_lp, self._a_ms
+        ax, ay, az = accel_frd_m_s2
         if not self._started:
             self._started = True
-            lp[0], lp[1], lp[2] = accel_frd_m_s2
-        for i in (0, 1, 2):
-            a = accel_frd_m_s2[i]
-            if a >= CLIP_M_S2 or a <= -CLIP_M_S2:
-                self.clipping[i] += 1
-            lp[i] += a_lp * (a - lp[i])
-            d = a - lp[i]
-            ms[i] += a_ms * (d * d - ms[i])
+            lp[0], lp[1], lp[2] = ax, ay, az
+        if not (-CLIP_M_S2 < ax < CLIP_M_S2 and -CLIP_M_S2 < ay < CLIP_M_S2 and -CLIP_M_S2 < az < CLIP_M_S2):
+            clip = self.clipping
+            for i, a in ((0, ax), (1, ay), (2, az)):
+                if a >= CLIP_M_S2 or a <= -CLIP_M_S2:
+                    clip[i] += 1
+        l0 = lp[0] + a_lp * (ax - lp[0])
+        l1 = lp[1] + a_lp * (ay - lp[1])
+        l2 = lp[2] + a_lp * (az - lp[2])
+        lp[0], lp[1], lp[2] = l0, l1, l2
+        d0, d1, d2 = ax - l0, ay - l1, az - l2
+        ms[0] += a_ms * (d0 * d0 - ms[0])
+        ms[1] += a_ms * (d1 * d1 - ms[1])
+        ms[2] += a_ms * (d2 * d2 - ms[2])
 
     @property
     def levels_m_s2(self) -> tuple[float, float, float]:
