@@ -394,7 +394,7 @@ class FlightCore:
 
     def _facts(self, wall: WallFacts) -> Facts:
         est = self.estimator
-        st = est.status
+        st = est.validity()                              # status's flags, without the rest of it
         if st is None:                                   # truth: always valid
             pos_ok = est_ok = est.valid
         else:

@@ -4,6 +4,7 @@
     state -> VehicleState | None                              the estimate now (ENU/FLU)
     valid, reason                                             fit to fly on; why not (PX4's words)
     status -> EkfStatus | None                                health for telemetry (None: truth)
+    validity() -> Validity | None                             status's validity flags alone, cheap
     set_params(EkfParams)                                     EKF2_* parameters (truth ignores them)
     set_landed(bool)                                          the land detector's verdict
     rejecting(Source) -> bool, imu_ok                         cheap health for the stuck-sensor check
@@ -63,6 +64,9 @@ class TruthEstimator:
 
     def rejecting(self, src) -> bool:
         return False
+
+    def validity(self) -> None:
+        return None
 
     def set_assumed_force(self, f_flu) -> None:
         pass

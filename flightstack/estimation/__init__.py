@@ -2,6 +2,6 @@
 (delayed fusion horizon, output predictor) and PX4's parameter names. Pure: no I/O, no clock."""
 from flightstack.estimation.ekf import Ekf
 from flightstack.estimation.params import PARAMS, EkfParams, ParamSpec
-from flightstack.estimation.status import EkfStatus, Measurement, Reason, Source
+from flightstack.estimation.status import EkfStatus, Measurement, Reason, Source, Validity
 
-__all__ = ["Ekf", "EkfParams", "EkfStatus", "Measurement", "PARAMS", "ParamSpec", "Reason", "Source"]
+__all__ = ["Ekf", "EkfParams", "EkfStatus", "Measurement", "PARAMS", "ParamSpec", "Reason", "Source", "Validity"]

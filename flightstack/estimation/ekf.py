@@ -72,7 +72,7 @@ from quadcommon.frames import euler_to_quat, frd_to_flu, ned_to_enu, quat_to_eul
 from quadcommon.geodesy import DEFAULT_HOME, Home
 from quadcommon.geomag import declination_rad
 from flightstack.estimation.params import EkfParams
-from flightstack.estimation.status import EkfStatus, Measurement, Reason, Source
+from flightstack.estimation.status import EkfStatus, Measurement, Reason, Source, Validity
 from flightstack.inputs import GpsFix, ImuSample, VehicleState
 
 N_STATES = 16
@@ -423,10 +423,20 @@ class Ekf:
         else:
             self._q_rate[3:6] = self._q_vel
 
+    def validity(self) -> Validity:
+        """The validity flags of `status` (the same values), without building the rest of it:
+        the flight core's failsafe facts need only these, at the navigator rate."""
+        imu_to = self._imu_timed_out()
+        return Validity(self._aligned and not imu_to, self._vel_valid(), self._pos_valid(), self._hgt_valid(),
+                        imu_to)
+
     @property
     def status(self) -> EkfStatus:
         P = self._P
-        d = np.sqrt(np.maximum(np.diag(P), 0.0)).tolist()
+        # sqrt(max(var, 0)) per state, as np.sqrt(np.maximum(np.diag(P), 0.0)) gives it (NaN
+        # passes through, -0.0 gives 0.0), in scalar math: numpy's per-call cost dominates 16 numbers
+        sqrt = math.sqrt
+        d = [0.0 if v <= 0.0 else sqrt(v) for v in P.diagonal().tolist()]
         aligned = self._aligned
         imu_to = self._imu_timed_out()
         pos_v, vel_v, hgt_v = self._pos_valid(), self._vel_valid(), self._hgt_valid()

@@ -52,6 +52,15 @@ class Measurement(NamedTuple):
     last_fused_us: int                     # -1: never
 
 
+class Validity(NamedTuple):
+    """EkfStatus's validity flags alone (Ekf.validity: cheap, for the failsafes)."""
+    attitude_valid: bool
+    velocity_valid: bool
+    position_valid: bool
+    height_valid: bool
+    imu_timeout: bool
+
+
 class EkfStatus(NamedTuple):
     """One snapshot of the filter's health, for telemetry (ESTIMATOR_STATUS-like) and arming."""
     time_us: int
