@@ -303,23 +303,25 @@ class FlightCore:
     def tick(self, time_us: int, wall: WallFacts | None = None) -> Output:
         """One control tick at simulated time `time_us`; `wall` holds the facts measured at
         the process edge in wall time."""
-        self._check_period(time_us)
+        if self.ticks and time_us - self.time_us != self.period_us:
+            self._check_period(time_us)
         self.time_us = time_us
         t = time_us * 1e-6
-        state = self.estimator.state
+        est = self.estimator
+        state = est.state
         self._apply_params()
         cmd = self.commander
         if self.sched.due("navigator"):
             wall = wall or WallFacts(offboard_fresh=self.offboard.fresh)
             facts = self._facts(wall)
             cmd.update(t, state, facts, wall.wall_since_arm_s, self.reference)
-            self.estimator.set_landed(not cmd.flying)
+            est.set_landed(not cmd.flying)
             self._report_resets()
             self.events.extend(self.mission.progress(cmd.mode == Mode.MISSION and cmd.armed))
         controls = [0.0, 0.0, 0.0, 0.0]
         self.reference = None
         if cmd.armed and state is not None:
-            if cmd.flying and not self.estimator.imu_ok:
+            if cmd.flying and not est.imu_ok:
                 controls = self._blind(t)
             elif cmd.flying:
                 meas = Measurement(state.pos_enu_m, state.vel_enu_m_s, state.att_rad, state.rates_flu_rad_s)

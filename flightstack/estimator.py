@@ -102,7 +102,7 @@ class EkfEstimator(Ekf):
 
     @property
     def reason(self) -> str:
-        return "" if self.valid else self.status.reason.value
+        return "" if self.valid else self._reason().value     # status.reason, without the rest of status
 
     def on_truth(self, s: TruthSample) -> None:
         pass                    # the EKF never reads ground truth
