@@ -4,6 +4,7 @@
     state -> VehicleState | None                              the estimate now (ENU/FLU)
     valid, reason                                             fit to fly on; why not (PX4's words)
     status -> EkfStatus | None                                health for telemetry (None: truth)
+    validity() -> Validity | None                             status's validity flags alone, cheap
     set_params(EkfParams)                                     EKF2_* parameters (truth ignores them)
     set_landed(bool)                                          the land detector's verdict
     rejecting(Source) -> bool, imu_ok                         cheap health for the stuck-sensor check
@@ -64,6 +65,9 @@ class TruthEstimator:
     def rejecting(self, src) -> bool:
         return False
 
+    def validity(self) -> None:
+        return None
+
     def set_assumed_force(self, f_flu) -> None:
         pass
 
@@ -98,7 +102,7 @@ class EkfEstimator(Ekf):
 
     @property
     def reason(self) -> str:
-        return "" if self.valid else self.status.reason.value
+        return "" if self.valid else self._reason().value     # status.reason, without the rest of status
 
     def on_truth(self, s: TruthSample) -> None:
         pass                    # the EKF never reads ground truth
