@@ -30,7 +30,9 @@ def tracking_window(plan, flight: dict, settle_s: float) -> tuple[float, float]:
 
 def metrics(plan, flight: dict, rows: list, settle_s: float) -> dict:
     t0, t1 = tracking_window(plan, flight, settle_s)
-    win = [r for r in rows if t0 <= r["t_s"] <= t1 and not math.isnan(r["x_ref_m"])]
+    # An empty window (the holds end before settle_s is over) measures nothing: no figures, not
+    # the one sample that happens to fall on its instant.
+    win = [r for r in rows if t0 <= r["t_s"] <= t1 and not math.isnan(r["x_ref_m"])] if t1 > t0 else []
     out = dict(mission=plan.name, source=plan.source, trajectory=plan.trajectory, items=len(plan.items),
                completed=flight["complete"], disarmed=flight["disarmed"],
                t_start_s=flight["t_start"], t_end_s=flight["t_end"],

@@ -294,6 +294,9 @@ def report(out: Path, plan, rows: list, flight: dict | None, args, prefix: str =
     (out / "metrics.json").write_text(json.dumps(m, indent=1))
     if not args.no_plots:
         plots(out, plan, rows, m)
+    if "rmse_m" not in m and plan.trajectory != "timed-step" and m["window_s"][1] <= m["window_s"][0]:
+        print(f"{prefix}{plan.name}: no tracking figures: the mission's holds end before --settle "
+              f"({args.settle:g} s after the first item) is over")
     if "rmse_m" in m and plan.trajectory != "timed-step":
         for key, what in (("rmse_true_m", "true position"), ("rmse_m", "estimate")):
             if key in m:

@@ -119,3 +119,24 @@ def test_the_other_committed_missions_fly_on_the_ekf_without_divergence(tmp_path
     e = m["estimation"]
     assert e["pos_h_m"]["rms"] < 0.09 and e["pos_v_m"]["rms"] < 0.06 and e["vel_m_s"]["rms"] < 0.075
     assert e["roll_pitch_deg"]["rms"] < 0.25 and e["yaw_deg"]["rms"] < 0.2
+
+
+def test_a_mission_whose_holds_end_before_the_settling_time_has_no_tracking_figures(tmp_path):
+    """The window runs from the first item + --settle to the end of the last hold: with a 2 s
+    hold and 3 s to settle it is empty, and the one sample that may fall on its instant is not
+    a figure (the swarm test's flights printed one, or none, by chance)."""
+    from groundstation.flightmetrics import metrics
+    from quadcommon import mission as mi
+    rows = [dict(t_s=0.02 * k, x_m=1.0, y_m=1.0, z_m=2.01, x_ref_m=1.0, y_ref_m=1.0, z_ref_m=2.0)
+            for k in range(1000)]
+    for hold, has in ((2, False), (5, True)):
+        p = tmp_path / f"hold-{hold}.yaml"
+        p.write_text("name: short\ntrajectory: waypoints\nframe: local\ntakeoff_alt_m: 1.5\nitems:\n"
+                     f"  - {{pos: [1, 1, 2], hold_s: {hold}, accept_m: 0.3}}\n  - {{type: land}}\n")
+        plan = load_mission(p)
+        wp = next(k for k, it in enumerate(plan.items) if it.command == mi.NAV_WAYPOINT)
+        flight = dict(t_start=0.0, t_end=20.0, reached={wp: 5.0}, complete=True, disarmed=True)
+        m = metrics(plan, flight, rows, 3.0)
+        assert ("rmse_m" in m) is has, (hold, m)
+        if has:         # 8.0 .. 10.0 s
+            assert m["samples"] == 101 and m["rmse_m"]["z"] == pytest.approx(0.01)

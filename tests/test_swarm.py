@@ -274,8 +274,10 @@ def test_launcher_prints_a_ready_line_per_vehicle_and_stops_them_all_or_names_th
 
 def test_fly_flies_one_mission_per_vehicle_at_once_and_plots_their_paths(tmp_path):
     a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
-    a.write_text(SHORT)
-    b.write_text(SHORT.replace("name: short", "name: other").replace("[1, 1, 2]", "[-1, 2, 2.5]"))
+    # holds longer than scripts/fly's 3 s --settle, so that each has a tracking window
+    a.write_text(SHORT.replace("hold_s: 2", "hold_s: 5"))
+    b.write_text(SHORT.replace("hold_s: 2", "hold_s: 5").replace("name: short", "name: other")
+                 .replace("[1, 1, 2]", "[-1, 2, 2.5]"))
     out = tmp_path / "out"
     r = run_cli("-m", "groundstation.fly", str(a), str(b), "--launch", "--speed", "max", "--quiet",
                 "--out", str(out), timeout=300)
@@ -294,6 +296,7 @@ def test_fly_flies_one_mission_per_vehicle_at_once_and_plots_their_paths(tmp_pat
         assert abs(max(z) - top) < 0.3                        # each flew its own mission
         assert (out / f"vehicle-{k}" / "flight.tlog").stat().st_size > 10000
     assert (out / "paths.png").stat().st_size > 10000
+    assert "[vehicle 0 (short)] short: tracking RMSE" in r.stdout
     assert "[vehicle 1 (other)] other: tracking RMSE" in r.stdout
 
 
