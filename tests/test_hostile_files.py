@@ -7,7 +7,6 @@ import os
 import re
 import subprocess
 import sys
-import threading
 
 import pytest
 
@@ -175,33 +174,40 @@ PROCESS_CASES = [
 ]
 
 
-def test_the_processes_exit_2_with_one_line_naming_file_and_line(files):
+# Each process runs under this preamble, which writes its own peak resident memory (VmHWM) to
+# a file at exit. Not getrusage: on Linux a child's ru_maxrss starts from its parent's resident
+# size at the fork (kept across exec), so under a large pytest process it measures pytest.
+_PEAK = r"""
+import atexit, os, runpy, sys
+def _peak():
+    with open("/proc/self/status") as f:
+        kb = next(line.split()[1] for line in f if line.startswith("VmHWM:"))
+    with open(os.environ["PEAK_FILE"], "w") as f:
+        f.write(kb)
+atexit.register(_peak)
+runpy.run_module(sys.argv.pop(1), run_name="__main__", alter_sys=True)
+"""
+
+
+def test_the_processes_exit_2_with_one_line_naming_file_and_line(files, tmp_path):
     procs = []
-    for args, name in PROCESS_CASES:
-        path = files[name][0]
-        procs.append((name, path, subprocess.Popen(
-            [sys.executable, *args, str(path)], cwd=ROOT, stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE, text=True)))
-    # a child that hangs is killed, which fails its exit-code check below
-    watchdog = threading.Timer(60.0, lambda: [p.kill() for _, _, p in procs if p.poll() is None])
-    watchdog.start()
+    for k, (args, name) in enumerate(PROCESS_CASES):
+        path, peak = files[name][0], tmp_path / f"peak-{k}"
+        assert args[0] == "-m"
+        procs.append((name, path, peak, subprocess.Popen(
+            [sys.executable, "-c", _PEAK, *args[1:], str(path)], cwd=ROOT, stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True, env={**os.environ, "PEAK_FILE": str(peak)})))
     try:
-        for name, path, p in procs:
-            err = p.stderr.read()                     # to EOF: the child has exited
-            # reaped here rather than by Popen, for this child's own peak memory (the session's
-            # RUSAGE_CHILDREN would be the largest of every child any test ever started)
-            _, status, usage = os.wait4(p.pid, 0)
-            p.returncode = os.waitstatus_to_exitcode(status)
+        for name, path, peak, p in procs:
+            _, err = p.communicate(timeout=60)
             assert p.returncode == 2, (name, p.returncode, err)
             lines = [l for l in err.splitlines() if l.strip()]
             assert len(lines) == 1 and "Traceback" not in err, (name, err)
             assert f"{path}:" in lines[0] and re.search(rf"{re.escape(str(path))}:\d+: ", lines[0]), (name, lines)
-            # each would have grown to gigabytes before the fix
-            assert usage.ru_maxrss < 400_000, (name, usage.ru_maxrss)   # kB
+            # each would have grown to gigabytes before the fix (a refusal takes 30 to 45 MB)
+            assert int(peak.read_text()) < 150_000, (name, peak.read_text())   # kB
     finally:
-        watchdog.cancel()
-        for _, _, p in procs:
-            if p.returncode is None:
+        for _, _, _, p in procs:
+            if p.poll() is None:
                 p.kill()
                 p.wait()
-            p.stderr.close()
