@@ -52,8 +52,9 @@ def sim_port(instance: int, base: int = SIM_PORT) -> int:
 def check_count(n: int) -> str | None:
     """Why a world cannot hold n vehicles, or None."""
     if not 1 <= n <= MAX_VEHICLES:
-        return (f"the number of vehicles must be 1..{MAX_VEHICLES}, got {n} (instance {MAX_VEHICLES} "
-                f"would send its API link to the GCS port {GCS_PORT})")
+        why = (f" (instance {MAX_VEHICLES} would send its API link to the GCS port {GCS_PORT})"
+               if n > MAX_VEHICLES else "")
+        return f"the number of vehicles must be 1..{MAX_VEHICLES}, got {n}{why}"
     return None
 
 
