@@ -56,6 +56,7 @@ class InProcessVehicle:
             self._truth(s)
         wall = self.wall if self.wall is not None else WallFacts(offboard_fresh=self.core.offboard.fresh)
         out = self.core.tick(self.time_us, wall)
+        self.core.after_answer()
         cmd = out.controls if out.armed else [0.0] * 4
         for _ in range(self.n_sub):
             self.plant.step(cmd)

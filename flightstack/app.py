@@ -55,8 +55,9 @@ class FlightController:
         self.registry = build_registry(gains, args.controller)
         self.paramfile = ParamFile(self.registry, args.params)
         home = Home(*args.home) if args.home else Home(*DEFAULT_HOME)
+        # The EKF's delayed-horizon work waits until the tick's answer is sent (on_tick)
         est = make_estimator(args.estimator, ekf_params(self.registry), home, af.gravity_m_s2,
-                             args.truth_noise_pos, args.truth_noise_att, args.seed)
+                             args.truth_noise_pos, args.truth_noise_att, args.seed, defer=True)
         self.core = FlightCore(af, gains, self.registry, args.rate_hz, home, est)
         period_us = int(round(1e6 / args.rate_hz))
         if abs(period_us * args.rate_hz - 1e6) > 1e-3:
@@ -138,6 +139,7 @@ class FlightController:
         self.last_tick_us = time_us
         sim.send(self.last_act)
         # everything below happens while the plant integrates the next step
+        self.core.after_answer()
         self.track_arming(now)
         events = self.core.take_events()
         for ev in events:
@@ -245,7 +247,8 @@ class FlightController:
         """--profile FILE: shadow the loop's parts with timed wrappers (quadcommon.profiling),
         so that a run without it executes none of this. On the critical path, between the
         plant's datagram and our answer: decode, estimator, control, encode, send; after the
-        answer, while the plant integrates: telemetry (streams, events, parameter lists); around
+        answer, while the plant integrates: the deferred estimator (the EKF's horizon), telemetry
+        (streams, events, parameter lists); around
         the ticks: GCS handling and waiting (polling and select)."""
         prof = self.profile = Profile(time.perf_counter)
         core, sim, gcs = self.core, self.sim, self.gcs
@@ -255,6 +258,7 @@ class FlightController:
         prof.patch(core, "tick", "control")
         prof.patch(sim.codec, "actuators", "encode")
         prof.patch(sim, "send", "send")
+        prof.patch(core, "after_answer", "deferred estimator")
         prof.patch(gcs, "on_tick", "telemetry")
         for name in ("poll", "flush_params", "flush_logs", "heartbeat_floor"):
             prof.patch(gcs, name, "GCS handling")

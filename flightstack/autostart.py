@@ -39,8 +39,10 @@ class Autostart:
             self.loaded = True
             core.events.append(Event(Severity.INFO, f"Autostart: {len(self.plan.items)} items from "
                                                     f"{self.source}; arming when ready, from t={START_T_S:g} s"))
+        if time_us * 1e-6 < START_T_S:
+            return
         ready = core.readiness()
-        if time_us * 1e-6 < START_T_S or not (ready.gps_fix and ready.estimate and ready.battery_ok):
+        if not (ready.gps_fix and ready.estimate and ready.battery_ok):
             return          # as a ground station waits for "ready to arm"
         self.started = True
         r = core.mission_start(0.0)

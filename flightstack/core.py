@@ -84,6 +84,8 @@ class FlightCore:
         self._blind_until: float | None = None
         self._height_agl_m = 0.0
         self.vibration = VibrationMonitor(1.0 / rate_hz)
+        self._vib_us = -1                        # the IMU sample the vibration levels last took
+        self._battery_due = False
         self._gains = cascade_gains(params, base_gains)
         self._build(cascade_kind(params))
         self._ekf_params = ekf_params(params)
@@ -125,10 +127,6 @@ class FlightCore:
         for name, bits in _SENSOR_FIELDS:
             if fu & bits == bits:
                 seen[name] = t_us
-        if fu & 0x007 == 0x007:
-            a = s.accel_frd_m_s2
-            if finite(a):
-                self.vibration.update(a)
         self.estimator.on_imu(s)
 
     def on_gps(self, fix: GpsFix) -> None:
@@ -348,9 +346,7 @@ class FlightCore:
                 idle = self.params.get("MOT_IDLE")
                 controls = [idle, idle, idle, idle]
         if self.sched.due("battery"):
-            # slow-varying: integrated at the battery task's rate, over its period
-            tmax = self.airframe.thrust_max_n
-            self.battery.update([c * tmax for c in controls], self._battery_dt, cmd.armed)
+            self._battery_due = True             # after_answer integrates it
         self.output = Output(controls, cmd.armed)
         self.sched.advance()
         self.ticks += 1
@@ -358,6 +354,26 @@ class FlightCore:
             self.events.extend(cmd.events)
             cmd.events.clear()
         return self.output
+
+    def after_answer(self) -> None:
+        """What the tick's answer does not wait for, done after it is sent (the process edge
+        calls it after every tick, before any other input): the estimator's deferred work (the
+        EKF's delayed horizon, `Ekf.catch_up`), the vibration levels of the tick's accelerometer
+        sample, the battery at its rate. Nothing reads the last two in between, so their
+        numbers are those of doing them inside the tick."""
+        self.estimator.catch_up()
+        s = self.imu
+        if s is not None and s.fields_updated & 0x007 == 0x007 and s.time_us != self._vib_us:
+            self._vib_us = s.time_us
+            a = s.accel_frd_m_s2
+            if finite(a):
+                self.vibration.update(a)
+        if self._battery_due:
+            self._battery_due = False
+            # slow-varying: integrated at the battery task's rate, over its period
+            tmax = self.airframe.thrust_max_n
+            out = self.output
+            self.battery.update([c * tmax for c in out.controls], self._battery_dt, out.armed)
 
     def _report_resets(self) -> None:
         """A reset after the first (which starts GPS aiding) means GPS disagreed with the

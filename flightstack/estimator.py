@@ -10,6 +10,7 @@
     rejecting(Source) -> bool, imu_ok                         cheap health for the stuck-sensor check
     reset_count, last_reset_m                                 position resets to GPS, the last jump
     set_assumed_force(f_flu | None)                           stands in for a lost accelerometer
+    catch_up()                                                work deferred past the answer (EKF defer)
     wants_truth                                               the sim link must carry ground truth
 
 `ekf` (the default in the SITL pair) is flightstack.estimation.Ekf, on the IMU, barometer,
@@ -71,6 +72,9 @@ class TruthEstimator:
     def set_assumed_force(self, f_flu) -> None:
         pass
 
+    def catch_up(self) -> None:
+        pass
+
     def on_truth(self, s: TruthSample) -> None:
         if finite_sample(s):
             self.update(s)
@@ -109,9 +113,10 @@ class EkfEstimator(Ekf):
 
 
 def make_estimator(kind: str, params: EkfParams, home, gravity_m_s2: float, noise_pos_m: float = 0.0,
-                   noise_att_rad: float = 0.0, seed: int = 0):
+                   noise_att_rad: float = 0.0, seed: int = 0, defer: bool = False):
+    """defer: the EKF leaves each sample's horizon work for `catch_up` (Ekf's docstring)."""
     if kind == "ekf":
-        return EkfEstimator(params, home, gravity_m_s2)
+        return EkfEstimator(params, home, gravity_m_s2, defer=defer)
     if kind == "truth":
         return TruthEstimator(noise_pos_m, noise_att_rad, seed)
     raise ValueError(f"unknown estimator {kind!r}; expected one of {', '.join(ESTIMATORS)}")

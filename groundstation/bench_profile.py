@@ -39,8 +39,8 @@ PERIOD_US = 2000.0
 # The plant's and the flight controller's phases, in the order of one step (quadcommon.profiling).
 PLANT_PHASES = ("physics", "sensors", "encode", "send", "wait for the flight controller", "decode",
                 "handle answer", "truth output", "pacing", "other")
-FC_PHASES = ("wait for the plant", "decode", "estimator", "control", "encode", "send", "telemetry",
-             "GCS handling", "other")
+FC_PHASES = ("wait for the plant", "decode", "estimator", "control", "encode", "send", "deferred estimator",
+             "telemetry", "GCS handling", "other")
 
 
 def spiral_flight(tmp: Path, profile: bool = False, tag: str = "spiral", timeout_s: float = 180.0) -> dict:
@@ -169,12 +169,12 @@ def print_profile(flight: dict, inproc: dict, ekf_us: float | None = None, out=s
     w(_row("total", sum(fp.values())) + "\n")
     plant_work = sum(v for k, v in pp.items() if k not in ("wait for the flight controller", "pacing"))
     fc_critical = sum(fp.get(k, 0.0) for k in ("decode", "estimator", "control", "encode", "send"))
-    fc_after = sum(fp.get(k, 0.0) for k in ("telemetry", "GCS handling", "other"))
+    fc_after = sum(fp.get(k, 0.0) for k in ("deferred estimator", "telemetry", "GCS handling", "other"))
     handoff = pp.get("wait for the flight controller", 0.0) - fc_critical
     w("  what a step is made of:\n")
     w(f"    the plant's own work (physics, sensors, codec, syscalls)      {plant_work:7.1f} us\n")
     w(f"    the flight controller's, from datagram to answer               {fc_critical:7.1f} us\n")
-    w(f"    the flight controller's after its answer (telemetry, GCS, loop) {fc_after:6.1f} us "
+    w(f"    the flight controller's after its answer (EKF horizon, telemetry, GCS, loop) {fc_after:6.1f} us "
       "(overlaps the plant's physics)\n")
     w(f"    the plant's wait less the controller's answer time: hand-offs   {handoff:7.1f} us "
       "(two wake-ups, the loopback, and any\n"

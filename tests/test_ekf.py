@@ -369,3 +369,56 @@ def test_estimation_is_pure():
         names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert not names & {"pymavlink", "socket", "select", "time", "sitl", "closedloop"}, path
+
+
+# -- deferred horizon work (the flight controller answers first) ----------------------------
+def _twin_flight(states, params, known, flip_landed=False):
+    """The same samples into an EKF that does each sample's horizon work at once and one that
+    defers it (`defer`, then `catch_up` after reading the present, as the flight controller does
+    once its answer is sent); with `flip_landed` the land detector's verdict changes at every
+    step, between the sample and the catch-up. Returns the largest gap (m, m/s) between the deferred present
+    and the corrected one, at the samples without a reset to GPS."""
+    sen_a = Sensors(HOME, G, "px4-gz", seed=4, imu_period_s=T, mass_kg=1.5)
+    sen_b = Sensors(HOME, G, "px4-gz", seed=4, imu_period_s=T, mass_kg=1.5)
+    now, later = Ekf(params, HOME, G), Ekf(params, HOME, G, defer=True)
+    if known:
+        now.reset(known_state(states[0]))
+        later.reset(known_state(states[0]))
+    gap_p = gap_v = 0.0
+    for k, st in enumerate(states):
+        resets = now.reset_count
+        for ekf, sen in ((now, sen_a), (later, sen_b)):
+            for f in sen.gps_due(st):
+                ekf.on_gps(gps_fix(f))
+            ekf.on_imu(imu_sample(int(round(st.t_s * 1e6)), sen.inertial(st)))
+        early = later.state
+        if flip_landed:
+            now.set_landed(k % 2 == 0)
+            later.set_landed(k % 2 == 0)
+        later.catch_up()
+        a, b = now.horizon_state(), later.horizon_state()
+        assert a[:7] == b[:7] and np.array_equal(a[7], b[7]), f"step {k}: the filters differ"
+        assert later.state == now.state, f"step {k}: the corrected present differs"
+        if early is not None and now.reset_count == resets:     # (a reset's jump also waits a sample)
+            gap_p = max(gap_p, math.dist(early.pos_enu_m, now.state.pos_enu_m))
+            gap_v = max(gap_v, math.dist(early.vel_enu_m_s, now.state.vel_enu_m_s))
+    return gap_p, gap_v
+
+
+def test_deferred_horizon_work_keeps_the_filter_and_lags_the_present_by_one_correction():
+    """The delayed-horizon work (prediction, fusion, output correction) of a sample may wait until
+    after the flight controller's answer: the filter is bit for bit the same, the corrected
+    present too, and the present the controller flew on lacks only that sample's output
+    correction, 2 ms of a 0.25 s complementary filter. Measured on this spiral: at most 0.20 mm
+    and 0.26 mm/s."""
+    gap_p, gap_v = _twin_flight(spiral().states(8.0, T), EkfParams(EKF2_REQ_GPS_H=0.1), known=True)
+    assert 0.0 < gap_p < 6e-4 and 0.0 < gap_v < 8e-4, (gap_p, gap_v)
+
+
+def test_deferred_horizon_work_uses_the_land_verdict_it_would_have_had():
+    """On the ground without GPS (alignment, then fake position and zero-velocity fusion at
+    rest, which only a landed vehicle gets) with the land detector changing its verdict between
+    every sample and its deferred horizon work: the verdict reaches the filter at the next
+    sample's horizon, as it does without deferring."""
+    states = static((0.0, 0.0, 0.0)).states(4.0, T)
+    _twin_flight(states, EkfParams(EKF2_REQ_GPS_H=100.0), known=False, flip_landed=True)

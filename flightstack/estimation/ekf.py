@@ -200,11 +200,13 @@ class Ekf:
     """
 
     def __init__(self, params: EkfParams | None = None, home: Home | None = None,
-                 gravity_m_s2: float = 9.80665):
+                 gravity_m_s2: float = 9.80665, defer: bool = False):
         if not (math.isfinite(gravity_m_s2) and gravity_m_s2 > 0.0):
             raise ValueError(f"gravity must be a positive number of m/s^2, got {gravity_m_s2!r}")
         self.home = home if home is not None else Home(*DEFAULT_HOME)
         self.g = gravity_m_s2
+        self.defer = defer
+        self._pending = False                    # deferred horizon work not yet done (catch_up)
         self._apply_params(params if params is not None else EkfParams())
         self.reset()
 
@@ -240,6 +242,7 @@ class Ekf:
     def set_params(self, params: EkfParams) -> None:
         """Take new parameters. Noise, gates and limits apply from the next sample; a change of
         the delays moves the fusion horizon and so restarts the filter (reset)."""
+        self.catch_up()                          # the sample before the change, with the old values
         old_lag = self._lag_us
         self._apply_params(params)
         if self._lag_us != old_lag:
@@ -250,6 +253,7 @@ class Ekf:
         state (ENU/FLU), start aligned there with small uncertainty: the documented shortcut of
         the in-process paper cases, whose vehicle starts at rest in free air."""
         p = self.params
+        self._pending = False
         self._aligned = False
         self._state: VehicleState | None = None
         self._t_imu = None                       # time of the last accepted IMU sample (us)
@@ -286,6 +290,7 @@ class Ekf:
         self._fake_next_us = 0
         self._rest_s = 0.0                       # how long the IMU has looked at rest
         self._landed = getattr(self, "_landed", True)   # the land detector's verdict (set_landed)
+        self._landed_h = self._landed            # ... as it stood when the horizon step was due
         self._fake_pos = (0.0, 0.0)
         self._t_h = 0
         # nominal state at the horizon
@@ -319,12 +324,16 @@ class Ekf:
     @property
     def valid(self) -> bool:
         """Fit to fly on: aligned, IMU alive, attitude, velocity, position and height valid."""
+        if self._pending:
+            self.catch_up()
         if not self._aligned or self._imu_timed_out():
             return False
         return self._pos_valid() and self._vel_valid() and self._hgt_valid()
 
     def on_imu(self, s: ImuSample) -> None:
         """One HIL_SENSOR sample (IMU, magnetometer and barometer, MAVLink frames)."""
+        if self._pending:
+            self.catch_up()
         t = s.time_us
         if self._t_input is not None and t <= self._t_input:
             return                               # a repeated or older sample: nothing new
@@ -354,6 +363,8 @@ class Ekf:
 
     def on_gps(self, fix: GpsFix) -> None:
         """One HIL_GPS fix; its time_us is the delivery time (measured EKF2_GPS_DELAY earlier)."""
+        if self._pending:
+            self.catch_up()
         if fix.fix_type >= 3:
             vals = (fix.lat_deg, fix.lon_deg, fix.alt_amsl_m, *fix.vel_ned_m_s, fix.eph_m, fix.epv_m)
             chk = sum(vals)
@@ -384,10 +395,14 @@ class Ekf:
     def reset_count(self) -> int:
         """Position resets to GPS so far (the first starts GPS aiding); `last_reset_m` is the
         horizontal jump of the last one."""
+        if self._pending:
+            self.catch_up()
         return self._resets
 
     def rejecting(self, src: Source) -> bool:
         """The last fusion attempt of this measurement failed its gate (cheap: no snapshot)."""
+        if self._pending:
+            self.catch_up()
         return self._track[src].rejected
 
     @property
@@ -426,12 +441,16 @@ class Ekf:
     def validity(self) -> Validity:
         """The validity flags of `status` (the same values), without building the rest of it:
         the flight core's failsafe facts need only these, at the navigator rate."""
+        if self._pending:
+            self.catch_up()
         imu_to = self._imu_timed_out()
         return Validity(self._aligned and not imu_to, self._vel_valid(), self._pos_valid(), self._hgt_valid(),
                         imu_to)
 
     @property
     def status(self) -> EkfStatus:
+        if self._pending:
+            self.catch_up()
         P = self._P
         # sqrt(max(var, 0)) per state, as np.sqrt(np.maximum(np.diag(P), 0.0)) gives it (NaN
         # passes through, -0.0 gives 0.0), in scalar math: numpy's per-call cost dominates 16 numbers
@@ -458,6 +477,7 @@ class Ekf:
     def horizon_state(self):
         """(time_us, p, v, q, bg, ba, bb, P): the filter's own estimate at the delayed horizon and
         its covariance (a copy), the pair a consistency test needs."""
+        self.catch_up()
         return self._t_h, self._p, self._v, self._q, self._bg, self._ba, self._bb, self._P.copy()
 
     # -- validity ------------------------------------------------------------------------------
@@ -576,7 +596,26 @@ class Ekf:
         dvr = ((a0[0] + accel[0]) * h, (a0[1] + accel[1]) * h, (a0[2] + accel[2]) * h)
         self._output_predict(dth, dvr, dt)
         self._imu_buf.append((t, dth, dvr, dt))
-        horizon = t - self._lag_us
+        self._landed_h = self._landed
+        if self.defer:
+            self._pending = True
+            self._publish()                      # the present before this sample's correction
+        else:
+            self._horizon()
+
+    def catch_up(self) -> None:
+        """With `defer`: the horizon work of the last IMU sample (the delayed filter's
+        prediction and fusions and the output correction), which `on_imu` left pending so that
+        the flight controller can answer first. The filter's numbers are those of an undeferred
+        run; `state` is then the corrected present. Run before anything else reaches the filter:
+        `on_imu`, `on_gps` and the readers of the filter's health run it themselves."""
+        if self._pending:
+            self._pending = False
+            self._horizon()
+
+    def _horizon(self) -> None:
+        """Bring the filter up to the horizon of the last IMU sample, then publish the present."""
+        horizon = self._t_imu - self._lag_us
         buf = self._imu_buf
         while buf and buf[0][0] <= horizon:
             ts, d_th, d_v, d_t = buf.popleft()
@@ -586,9 +625,12 @@ class Ekf:
                 self._predict_covariance()
             self._fuse_due(ts)
             self._correct_output(self._out_buf.popleft(), d_t)
+        self._publish()
+
+    def _publish(self) -> None:
         bgx, bgy, bgz = self._bg
-        qo = self._qo
-        self._state = VehicleState(t, self._po, self._vo, qo, quat_to_euler(qo),
+        qo, gyro = self._qo, self._gyro_prev
+        self._state = VehicleState(self._t_imu, self._po, self._vo, qo, quat_to_euler(qo),
                                    (gyro[0] - bgx, gyro[1] - bgy, gyro[2] - bgz))
 
     def _predict(self, dth, dvr, dt) -> None:
@@ -783,7 +825,7 @@ class Ekf:
                 self._fake_pos = (self._p[0], self._p[1])
             if not self._gps_aiding:
                 self._fuse_fake_position()
-                if self._landed and self._rest_s >= REST_S + self._lag_us * 1e-6:
+                if self._landed_h and self._rest_s >= REST_S + self._lag_us * 1e-6:
                     self._fuse_zero_velocity()      # at rest since before the horizon
 
     def _scalar(self, i: int, innov: float, r: float) -> None:
