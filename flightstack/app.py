@@ -130,16 +130,19 @@ class FlightController:
             if self.profile is not None:
                 self.profile.start()        # from the first step, as the plant counts
         sim.tick_heard(now)
-        wall = WallFacts(self.gcs.gcs_lost(now), 0.0 if self.arm_wall is None else now - self.arm_wall,
-                         self.core.offboard.update_fresh(now))
-        if self.autostart is not None:
-            self.autostart.before_tick(time_us)
-        out = self.core.tick(time_us, wall)
+        core = self.core
+        fresh = core.offboard.update_fresh(now)
+        # the wall-time facts feed the navigator only (core.tick makes its own when it is due)
+        wall = (WallFacts(self.gcs.gcs_lost(now), 0.0 if self.arm_wall is None else now - self.arm_wall, fresh)
+                if core.sched.due("navigator") else None)
+        out = core.tick(time_us, wall)
         self.last_act = sim.codec.actuators(time_us, out.controls, out.armed)
         self.last_tick_us = time_us
         sim.send(self.last_act)
         # everything below happens while the plant integrates the next step
-        self.core.after_answer()
+        core.after_answer()
+        if self.autostart is not None:
+            self.autostart.before_tick(time_us + sim.period_us)
         self.track_arming(now)
         events = self.core.take_events()
         for ev in events:

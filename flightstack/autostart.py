@@ -31,6 +31,8 @@ class Autostart:
         self.started = False
 
     def before_tick(self, time_us: int) -> None:
+        """Called before the tick at simulated time time_us: the process edge calls it after the
+        previous tick's answer, so the readiness it reads is that tick's."""
         if self.started:
             return
         core = self.core

@@ -324,8 +324,6 @@ class Ekf:
     @property
     def valid(self) -> bool:
         """Fit to fly on: aligned, IMU alive, attitude, velocity, position and height valid."""
-        if self._pending:
-            self.catch_up()
         if not self._aligned or self._imu_timed_out():
             return False
         return self._pos_valid() and self._vel_valid() and self._hgt_valid()
@@ -395,14 +393,10 @@ class Ekf:
     def reset_count(self) -> int:
         """Position resets to GPS so far (the first starts GPS aiding); `last_reset_m` is the
         horizontal jump of the last one."""
-        if self._pending:
-            self.catch_up()
         return self._resets
 
     def rejecting(self, src: Source) -> bool:
         """The last fusion attempt of this measurement failed its gate (cheap: no snapshot)."""
-        if self._pending:
-            self.catch_up()
         return self._track[src].rejected
 
     @property
@@ -441,16 +435,12 @@ class Ekf:
     def validity(self) -> Validity:
         """The validity flags of `status` (the same values), without building the rest of it:
         the flight core's failsafe facts need only these, at the navigator rate."""
-        if self._pending:
-            self.catch_up()
         imu_to = self._imu_timed_out()
         return Validity(self._aligned and not imu_to, self._vel_valid(), self._pos_valid(), self._hgt_valid(),
                         imu_to)
 
     @property
     def status(self) -> EkfStatus:
-        if self._pending:
-            self.catch_up()
         P = self._P
         # sqrt(max(var, 0)) per state, as np.sqrt(np.maximum(np.diag(P), 0.0)) gives it (NaN
         # passes through, -0.0 gives 0.0), in scalar math: numpy's per-call cost dominates 16 numbers
@@ -607,8 +597,11 @@ class Ekf:
         """With `defer`: the horizon work of the last IMU sample (the delayed filter's
         prediction and fusions and the output correction), which `on_imu` left pending so that
         the flight controller can answer first. The filter's numbers are those of an undeferred
-        run; `state` is then the corrected present. Run before anything else reaches the filter:
-        `on_imu`, `on_gps` and the readers of the filter's health run it themselves."""
+        run; `state` is then the corrected present. Until then the health readers (`valid`,
+        `validity`, `status`, `rejecting`, `reset_count`) describe the filter as of the sample
+        before: a flight core's navigator that reads them during the tick sees its health 2 ms
+        late, as PX4's commander sees the last estimator_status ekf2 published. `on_imu`, `on_gps`,
+        `set_params` and `horizon_state` catch up first themselves."""
         if self._pending:
             self._pending = False
             self._horizon()
