@@ -259,7 +259,8 @@ class Vehicle:
         self.sock: socket.socket | None = None
         self.bound = (opts.host, vo.port)   # the address the socket has, once open
         self.datagram = b""                 # this step's, for re-sending
-        self.truth = None                   # this step's ground truth (sitl.sensors.TruthSample)
+        self.state = None                   # this step's plant snapshot (sitl.plant.PlantState)
+        self._truth = None                  # its ground truth, once something asked for it
         self.retransmit_at = 0.0
         self.sent_at = 0.0
         self._parts = None                  # this step's encoder inputs (for reencode)
@@ -406,16 +407,25 @@ class Vehicle:
             for f in self.failures.due(t_s):
                 self.inject(f)
         sensors = self.sensors
-        state = self.plant.snapshot()
+        state = self.state = self.plant.snapshot()
         # The sensor model schedules the fixes (its rate, measured at the first step at or
         # after each mark, delivered after its delay); at most one is due per step while the
         # GPS rate is below the control rate, and the newest wins if ever two are.
         fixes = sensors.gps_due(state)
-        truth = self.truth = sensors.truth(state)
+        # The ground truth only when the flight controller flies on it; for the observers it
+        # is made from the same snapshot after the datagram has gone (the `truth` property).
+        truth = self._truth = sensors.truth(state) if self.truth_to_fc else None
         inertial, gps = sensors.inertial(state, truth), (fixes[-1] if fixes else None)
         self._parts = (t_us, inertial, gps, self.truth_to_fc)
-        self.datagram = self.encoder.step(t_us, inertial, truth if self.truth_to_fc else None, gps)
+        self.datagram = self.encoder.step(t_us, inertial, truth, gps)
         return state
+
+    @property
+    def truth(self):
+        """This step's ground truth (sitl.sensors.TruthSample), computed at the first ask."""
+        if self._truth is None:
+            self._truth = self.sensors.truth(self.state)
+        return self._truth
 
     def reencode(self) -> None:
         """Step 0 again, for a new claimant: the same bytes, with or without the ground truth

@@ -7,8 +7,8 @@ saturating; it exists only for the reproduction mode (CONTROL.md, finding 2).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 from quadcommon.airframe import Airframe
 from quadcommon.frames import euler_to_quat, quat_to_euler
@@ -30,9 +30,10 @@ class Status(str, Enum):
     OVER_SPIN = "over_spin"    # body rate above 200 rad/s
 
 
-@dataclass(frozen=True)
-class PlantState:
-    """A snapshot for sensors, links and logs. World ENU, body FLU, SI units."""
+class PlantState(NamedTuple):
+    """A snapshot for sensors, links and logs. World ENU, body FLU, SI units. A named tuple,
+    not a frozen dataclass: one is made every control step, and a frozen dataclass's __init__
+    (one object.__setattr__ per field) took 1.1 us of it against 0.3 us."""
     t_s: float
     pos_enu_m: tuple[float, float, float]
     vel_enu_m_s: tuple[float, float, float]

@@ -287,6 +287,11 @@ class Sensors:
         f_flu = quat_rotate_inverse(state.quat_enu_flu, (a[0], a[1], a[2] + self.g_m_s2))
         return flu_to_frd(f_flu)
 
+    def altitude_amsl_m(self, state) -> float:
+        """The true altitude AMSL: the one `truth()` gets from `Home.to_global`, which is
+        home's altitude less the NED down coordinate."""
+        return self.home.alt_m - enu_to_ned(state.pos_enu_m)[2]
+
     def mag_frd_gauss_exact(self, state) -> Vec3:
         return flu_to_frd(quat_rotate_inverse(state.quat_enu_flu, self.mag_field_enu_gauss))
 
@@ -294,9 +299,15 @@ class Sensors:
     def inertial(self, state, truth: TruthSample | None = None) -> InertialSample:
         """IMU, magnetometer and barometer readings for HIL_SENSOR at the snapshot's time. Call
         once per control tick. Pass the step's `truth` (from truth()) to reuse its specific force,
-        rates and altitude instead of computing them again."""
+        rates and altitude instead of computing them again; without it only those three are
+        computed (the same values truth() would give), not the whole truth: in a flight on
+        sensors nobody needs the rest before the step's datagram has gone."""
         if truth is None:
-            truth = self.truth(state)
+            rates = rates_flu_to_frd(state.rates_flu_rad_s)
+            specific_force = self.specific_force_frd_m_s2(state)
+            alt_amsl_m = None                 # computed when the barometer refreshes
+        else:
+            rates, specific_force, alt_amsl_m = truth.rates_frd_rad_s, truth.accel_frd_m_s2, truth.alt_amsl_m
         t_us = int(round(state.t_s * 1e6))
         fields = 0
         scale = 0.0
@@ -312,9 +323,9 @@ class Sensors:
             if kind is STUCK:
                 gyro = self._last_gyro
             elif self._gyro_plain:
-                gyro = self._last_gyro = truth.rates_frd_rad_s
+                gyro = self._last_gyro = rates
             else:
-                gyro = self._last_gyro = _imu(truth.rates_frd_rad_s, self._gyro_bias0, self._gyro_walk,
+                gyro = self._last_gyro = _imu(rates, self._gyro_bias0, self._gyro_walk,
                                               self._gyro_white, self._gyro_vib, scale, self._gauss_gyro)
         # -- accel
         kind = self._fail_accel
@@ -325,9 +336,9 @@ class Sensors:
             if kind is STUCK:
                 accel = self._last_accel
             elif self._accel_plain:
-                accel = self._last_accel = truth.accel_frd_m_s2
+                accel = self._last_accel = specific_force
             else:
-                accel = self._last_accel = _imu(truth.accel_frd_m_s2, self._accel_bias0, self._accel_walk,
+                accel = self._last_accel = _imu(specific_force, self._accel_bias0, self._accel_walk,
                                                 self._accel_white, self._accel_vib, scale, self._gauss_accel)
         # -- magnetometer, at its rate
         mag = self._last_mag
@@ -355,7 +366,9 @@ class Sensors:
             else:
                 fields |= FIELDS_BARO
                 if kind is not STUCK:
-                    baro = self._baro(truth.alt_amsl_m)
+                    if alt_amsl_m is None:
+                        alt_amsl_m = self.altitude_amsl_m(state)
+                    baro = self._baro(alt_amsl_m)
             self._last_baro = baro
         return InertialSample(accel, gyro, mag, baro[0], baro[1], baro[2], fields)
 

@@ -159,15 +159,20 @@ def _typed(f: Frame):
     return Rejected(UNEXPECTED, f"COMMAND_LONG {m.command} (param1 {m.param1:g})")
 
 
+_LO, _HI = -CONTROL_TOLERANCE, 1.0 + CONTROL_TOLERANCE
+_new_tuple = tuple.__new__             # fills a named tuple without its Python __new__
+
+
 def _actuators(m):
-    c = m.controls
-    lo, hi = -CONTROL_TOLERANCE, 1.0 + CONTROL_TOLERANCE
     # Only the four motor channels are applied, so only they are checked (NaN fails both tests).
-    for i in range(MOTORS):
-        if not lo <= c[i] <= hi:
-            return Rejected(INVALID, f"HIL_ACTUATOR_CONTROLS t={m.time_usec} us: controls[{i}] = {c[i]!r} "
-                                     f"is not a number in [0, 1]")
-    return Actuators(m.time_usec, (c[0], c[1], c[2], c[3]), bool(m.mode & _ARMED), bool(m.flags & _LOCKSTEP))
+    # The four tests are written out, and the tuple filled directly: this runs every step, and
+    # the loop and the named tuple's __new__ took 0.66 us of it against 0.3 us.
+    c0, c1, c2, c3 = motors = tuple(m.controls[:MOTORS])
+    if _LO <= c0 <= _HI and _LO <= c1 <= _HI and _LO <= c2 <= _HI and _LO <= c3 <= _HI:
+        return _new_tuple(Actuators, (m.time_usec, motors, bool(m.mode & _ARMED), bool(m.flags & _LOCKSTEP)))
+    i = next(i for i, c in enumerate(motors) if not _LO <= c <= _HI)
+    return Rejected(INVALID, f"HIL_ACTUATOR_CONTROLS t={m.time_usec} us: controls[{i}] = {motors[i]!r} "
+                             f"is not a number in [0, 1]")
 
 
 # -- what the plant sends ----------------------------------------------------------------------

@@ -65,7 +65,7 @@ def ticks(sen: Sensors, n: int, st: PlantState | None = None, t0: float = 0.0):
     st = st or state()
     out = []
     for k in range(n):
-        s = dataclasses.replace(st, t_s=t0 + k * T)
+        s = st._replace(t_s=t0 + k * T)
         out.append((sen.inertial(s), sen.gps_due(s)))
     return out
 
@@ -175,7 +175,7 @@ def test_zero_noise_gives_the_exact_model_every_time():
                rates_flu=(0.4, 0.5, 0.6))
     first = sen.inertial(st)
     for k in range(1, 10):
-        assert sen.inertial(dataclasses.replace(st, t_s=k * T)) == first
+        assert sen.inertial(st._replace(t_s=k * T)) == first
     truth = sen.truth(st)
     assert first.accel_frd_m_s2 == truth.accel_frd_m_s2
     assert first.pressure_alt_m == truth.alt_amsl_m
@@ -317,7 +317,7 @@ def test_gps_error_is_gauss_markov_and_eph_tells_the_truth():
     st = state(pos_enu=(0.0, 0.0, 10.0), vel_enu=(1.0, 0.0, 0.0))
     errs, vel_errs, eph, epv = [], [], set(), set()
     for k in range(4000):
-        for f in sen.gps_due(dataclasses.replace(st, t_s=k * 0.1)):
+        for f in sen.gps_due(st._replace(t_s=k * 0.1)):
             n, e, d = HOME.to_local(f.lat_deg, f.lon_deg, f.alt_amsl_m)
             errs.append((n, e, d + 10.0))
             vel_errs.append((f.vel_ned_m_s[0], f.vel_ned_m_s[1] - 1.0, f.vel_ned_m_s[2]))
