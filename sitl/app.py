@@ -636,7 +636,6 @@ class PlantProcess:
         OK = Status.OK
         truth_out = opts.truth_out
         truth_every = max(1, round(1e6 / opts.truth_hz / period_us)) if truth_out else 0
-        out = v0                            # the truth output leaves from vehicle 0's socket
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         if self.profile:
@@ -646,6 +645,8 @@ class PlantProcess:
         while True:
             t_us = self.steps * period_us
             t_s = t_us * 1e-6
+            # the observers' ground truth of this step, unless it went out at a lapsed attempt
+            truth_due = bool(truth_every) and self.steps % truth_every == 0 and not again
             if again:
                 for v in vehicles:
                     v.reencode()
@@ -658,7 +659,7 @@ class PlantProcess:
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
             try:
-                cmds = exchange(t_us)
+                cmds = exchange(t_us, events, truth_due)
             except _ClaimLapsed as lapsed:
                 for v in lapsed.args[0]:
                     v.lapse(vehicles)
@@ -675,13 +676,6 @@ class PlantProcess:
                 self._cpu0 = time.process_time()
                 pacer.start(0.0)
                 continue
-            if truth_every and self.steps % truth_every == 0:
-                # to the observers, while the flight controllers compute the next step
-                data = self._truth_datagram(t_us)
-                for addr in truth_out:
-                    out.send(data, addr)
-            if events:
-                self._report(events)
             for v, cmd in zip(vehicles, cmds):
                 plant = v.plant
                 step = plant.step
@@ -720,6 +714,19 @@ class PlantProcess:
         prof.patch(self, "_truth_datagram", "truth output")
         prof.patch(self.pacer, "wait", "pacing")
 
+    def _observe(self, t_us: int, events, truth_due: bool) -> None:
+        """What the observers get of step t_us: its ground truth when due, then its collisions.
+        The exchange calls this right after sending the step's datagrams, so that it runs while
+        the flight controllers compute their answers instead of between an answer and the next
+        step's datagram."""
+        if truth_due:
+            data = self._truth_datagram(t_us)
+            out = self.vehicles[0]          # the truth output leaves from vehicle 0's socket
+            for addr in self.opts.truth_out:
+                out.send(data, addr)
+        if events:
+            self._report(events)
+
     def _truth_datagram(self, t_us: int) -> bytes:
         """Every vehicle's HIL_STATE_QUATERNION + LOCAL_POSITION_NED (from its system id), and
         in a world of several its distance to the nearest other vehicle."""
@@ -754,14 +761,16 @@ class PlantProcess:
             for addr in self.opts.truth_out:
                 self.vehicles[0].send(data, addr)
 
-    def _exchange_one(self, t_us: int):
-        """The world of one: send step t_us and return the motor commands of its matching
-        actuator message (in a list), re-sending every RETRANSMIT_S; raise _FcLost after
-        fc_timeout_s."""
+    def _exchange_one(self, t_us: int, events=(), truth_due: bool = False):
+        """The world of one: send step t_us, then serve the observers (`_observe`), and return
+        the motor commands of its matching actuator message (in a list), re-sending every
+        RETRANSMIT_S; raise _FcLost after fc_timeout_s."""
         v = self.vehicles[0]
         datagram = v.datagram
         fc, recv, handle, monotonic = v.fc_addr, v.recv, v.handle, time.monotonic
         v.send(datagram, fc)
+        if truth_due or events:
+            self._observe(t_us, events, truth_due)
         now = monotonic()
         retransmit_at = now + RETRANSMIT_S
         lost_at = now + self.opts.fc_timeout_s
@@ -790,10 +799,11 @@ class PlantProcess:
                 v.retransmits += 1
                 retransmit_at = now + RETRANSMIT_S
 
-    def _exchange_all(self, t_us: int) -> list:
-        """Send step t_us to every vehicle and return their motor commands once every matching
-        actuator message is in, re-sending each vehicle's step every RETRANSMIT_S; raise
-        _FcLost naming the silent ones after fc_timeout_s.
+    def _exchange_all(self, t_us: int, events=(), truth_due: bool = False) -> list:
+        """Send step t_us to every vehicle, then serve the observers (`_observe`), and return
+        their motor commands once every matching actuator message is in, re-sending each
+        vehicle's step every RETRANSMIT_S; raise _FcLost naming the silent ones after
+        fc_timeout_s.
 
         A vehicle's socket is not read again in this exchange once it has answered: whatever
         its flight controller sends after its answer (a failure to inject, say) is handled in
@@ -808,6 +818,9 @@ class PlantProcess:
             v.send(v.datagram, v.fc_addr)
             v.retransmit_at = now + RETRANSMIT_S
             v.sent_at = now
+        if truth_due or events:
+            self._observe(t_us, events, truth_due)
+            now = monotonic()
         pending = list(vehicles)
         lost_at = now + self.opts.fc_timeout_s
         spin_until = now + self.spin_s
