@@ -31,6 +31,13 @@ class BodyParams:
     jz: float
     inv_m: float        # 1/kg
     drag_rot: float     # N m s / rad
+    # for rk4_step, which would otherwise work them out at every call
+    inv_j: tuple[float, float, float] = ()   # 1 / jx, 1 / jy, 1 / jz, 1/(kg m^2)
+    gyro_j: tuple[float, float, float] = ()  # jz - jy, jx - jz, jy - jx, kg m^2
+
+    def __post_init__(self):
+        object.__setattr__(self, "inv_j", (1.0 / self.jx, 1.0 / self.jy, 1.0 / self.jz))
+        object.__setattr__(self, "gyro_j", (self.jz - self.jy, self.jx - self.jz, self.jy - self.jx))
 
     @classmethod
     def from_airframe(cls, af: Airframe) -> "BodyParams":
@@ -70,10 +77,11 @@ def rk4_step(s, h, f_n, tx, ty, tz, dist, wind, p: BodyParams):
     second, where function calls cost more than the arithmetic (tests/test_dynamics.py pins it
     to `rk4_step_reference`)."""
     ai = f_n * p.inv_m
+    a2 = ai * 2.0           # `ai * 2.0 * x` is evaluated as `(ai * 2.0) * x`: the same numbers
     dm = p.drag_m
     dr = p.drag_rot
-    ijx, ijy, ijz = 1.0 / p.jx, 1.0 / p.jy, 1.0 / p.jz
-    cx, cy, cz = p.jz - p.jy, p.jx - p.jz, p.jy - p.jx
+    ijx, ijy, ijz = p.inv_j
+    cx, cy, cz = p.gyro_j
     ex = dm * wind[0] + dist[0]
     ey = dm * wind[1] + dist[1]
     ez = dm * wind[2] + dist[2] - p.g
@@ -82,8 +90,8 @@ def rk4_step(s, h, f_n, tx, ty, tz, dist, wind, p: BodyParams):
     vx_, vy_, vz_, qw_, qx_, qy_, qz_, wx_, wy_, wz_ = vx0, vy0, vz0, qw0, qx0, qy0, qz0, wx0, wy0, wz0
     hh = 0.5 * h
     # stage 1
-    k1ax = ai * 2.0 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
-    k1ay = ai * 2.0 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
+    k1ax = a2 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
+    k1ay = a2 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
     k1az = ai * (1.0 - 2.0 * (qx_ * qx_ + qy_ * qy_)) - dm * vz_ + ez
     k1qw = -0.5 * (qx_ * wx_ + qy_ * wy_ + qz_ * wz_)
     k1qx = 0.5 * (qw_ * wx_ + qy_ * wz_ - qz_ * wy_)
@@ -97,8 +105,8 @@ def rk4_step(s, h, f_n, tx, ty, tz, dist, wind, p: BodyParams):
     wx_ = wx0 + hh * k1wx; wy_ = wy0 + hh * k1wy; wz_ = wz0 + hh * k1wz
     v2x, v2y, v2z = vx_, vy_, vz_
     # stage 2
-    k2ax = ai * 2.0 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
-    k2ay = ai * 2.0 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
+    k2ax = a2 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
+    k2ay = a2 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
     k2az = ai * (1.0 - 2.0 * (qx_ * qx_ + qy_ * qy_)) - dm * vz_ + ez
     k2qw = -0.5 * (qx_ * wx_ + qy_ * wy_ + qz_ * wz_)
     k2qx = 0.5 * (qw_ * wx_ + qy_ * wz_ - qz_ * wy_)
@@ -112,8 +120,8 @@ def rk4_step(s, h, f_n, tx, ty, tz, dist, wind, p: BodyParams):
     wx_ = wx0 + hh * k2wx; wy_ = wy0 + hh * k2wy; wz_ = wz0 + hh * k2wz
     v3x, v3y, v3z = vx_, vy_, vz_
     # stage 3
-    k3ax = ai * 2.0 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
-    k3ay = ai * 2.0 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
+    k3ax = a2 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
+    k3ay = a2 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
     k3az = ai * (1.0 - 2.0 * (qx_ * qx_ + qy_ * qy_)) - dm * vz_ + ez
     k3qw = -0.5 * (qx_ * wx_ + qy_ * wy_ + qz_ * wz_)
     k3qx = 0.5 * (qw_ * wx_ + qy_ * wz_ - qz_ * wy_)
@@ -127,8 +135,8 @@ def rk4_step(s, h, f_n, tx, ty, tz, dist, wind, p: BodyParams):
     wx_ = wx0 + h * k3wx; wy_ = wy0 + h * k3wy; wz_ = wz0 + h * k3wz
     v4x, v4y, v4z = vx_, vy_, vz_
     # stage 4
-    k4ax = ai * 2.0 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
-    k4ay = ai * 2.0 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
+    k4ax = a2 * (qx_ * qz_ + qw_ * qy_) - dm * vx_ + ex
+    k4ay = a2 * (qy_ * qz_ - qw_ * qx_) - dm * vy_ + ey
     k4az = ai * (1.0 - 2.0 * (qx_ * qx_ + qy_ * qy_)) - dm * vz_ + ez
     k4qw = -0.5 * (qx_ * wx_ + qy_ * wy_ + qz_ * wz_)
     k4qx = 0.5 * (qw_ * wx_ + qy_ * wz_ - qz_ * wy_)
