@@ -152,6 +152,7 @@ _FAIL_ATTR = {SensorUnit.GYRO: "_fail_gyro", SensorUnit.ACCEL: "_fail_accel", Se
               SensorUnit.BARO: "_fail_baro", SensorUnit.GPS: "_fail_gps"}
 _NO_FIX = (GPS_FIX_NONE, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), math.nan, math.nan, 0)
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_TWO_PI = 2.0 * math.pi            # random.TWOPI
 
 
 class _Markov:
@@ -248,8 +249,6 @@ class Sensors:
         self.reset_schedule()
         self._fail_gyro = self._fail_accel = self._fail_mag = self._fail_baro = self._fail_gps = FailureKind.OK
         self._gps_offset_ned_m: Vec3 = _ZERO3
-        self._gauss_gyro = rg.gauss
-        self._gauss_accel = ra.gauss
 
     def reset_schedule(self) -> None:
         """Forget when each sensor last refreshed and the fixes in flight (a restart at t = 0)."""
@@ -326,7 +325,7 @@ class Sensors:
                 gyro = self._last_gyro = rates
             else:
                 gyro = self._last_gyro = _imu(rates, self._gyro_bias0, self._gyro_walk,
-                                              self._gyro_white, self._gyro_vib, scale, self._gauss_gyro)
+                                              self._gyro_white, self._gyro_vib, scale, self._rng[SensorUnit.GYRO])
         # -- accel
         kind = self._fail_accel
         if kind is OFF:
@@ -339,7 +338,8 @@ class Sensors:
                 accel = self._last_accel = specific_force
             else:
                 accel = self._last_accel = _imu(specific_force, self._accel_bias0, self._accel_walk,
-                                                self._accel_white, self._accel_vib, scale, self._gauss_accel)
+                                                self._accel_white, self._accel_vib, scale,
+                                                self._rng[SensorUnit.ACCEL])
         # -- magnetometer, at its rate
         mag = self._last_mag
         if t_us >= self._next_mag_us:
@@ -353,8 +353,8 @@ class Sensors:
                     mag = self.mag_frd_gauss_exact(state)
                     sd = self.profile.mag_noise_gauss
                     if sd > 0.0:
-                        gauss = self._rng[SensorUnit.MAG].gauss
-                        mag = (mag[0] + gauss(0.0, sd), mag[1] + gauss(0.0, sd), mag[2] + gauss(0.0, sd))
+                        nx, ny, nz = _gauss3(self._rng[SensorUnit.MAG], sd, sd, sd)
+                        mag = (mag[0] + nx, mag[1] + ny, mag[2] + nz)
             self._last_mag = mag
         # -- barometer, at its rate
         baro = self._last_baro
@@ -429,7 +429,7 @@ class Sensors:
 
 
 def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None, scale: float,
-         gauss) -> Vec3:
+         rng: random.Random) -> Vec3:
     """One IMU reading: truth + turn-on bias + bias walk + white noise (with vibration, whose
     sigma scales with thrust / weight and adds to the sensor's in variance). Written out per
     axis: it runs every control tick."""
@@ -445,8 +445,28 @@ def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None,
         sx, sy, sz = (math.sqrt(sx * sx + vx * vx), math.sqrt(sy * sy + vy * vy),
                       math.sqrt(sz * sz + vz * vz))
     if sx or sy or sz:
-        return (true3[0] + bx + gauss(0.0, sx), true3[1] + by + gauss(0.0, sy), true3[2] + bz + gauss(0.0, sz))
+        nx, ny, nz = _gauss3(rng, sx, sy, sz)
+        return (true3[0] + bx + nx, true3[1] + by + ny, true3[2] + bz + nz)
     return (true3[0] + bx, true3[1] + by, true3[2] + bz)
+
+
+def _gauss3(rng: random.Random, sx: float, sy: float, sz: float) -> Vec3:
+    """(rng.gauss(0.0, sx), rng.gauss(0.0, sy), rng.gauss(0.0, sz)), drawn in that order: the
+    same numbers, and the same state of `rng` after, as CPython's Random.gauss (Box-Muller in
+    pairs, the second of a pair kept in `gauss_next`), written out because three calls took
+    1.0 us of every IMU sample against 0.7 us. tests/test_sensors.py pins it to Random.gauss."""
+    rand = rng.random
+    z = rng.gauss_next
+    x2pi = rand() * _TWO_PI
+    g2rad = math.sqrt(-2.0 * math.log(1.0 - rand()))
+    if z is None:                  # two pairs: this one gives x and y, the next z and a spare
+        x, y = math.cos(x2pi) * g2rad, math.sin(x2pi) * g2rad
+        x2pi = rand() * _TWO_PI
+        g2rad = math.sqrt(-2.0 * math.log(1.0 - rand()))
+        rng.gauss_next = math.sin(x2pi) * g2rad
+        return (0.0 + x * sx, 0.0 + y * sy, 0.0 + math.cos(x2pi) * g2rad * sz)
+    rng.gauss_next = None          # the spare gives x, one new pair y and z
+    return (0.0 + z * sx, 0.0 + math.cos(x2pi) * g2rad * sy, 0.0 + math.sin(x2pi) * g2rad * sz)
 
 
 def _walk_sigmas(walk3, tau_s: float):

@@ -390,6 +390,21 @@ def test_noise_is_seeded_and_deterministic():
     assert len({r[0].accel_frd_m_s2 for r in a}) == 200     # it is noise: every draw differs
 
 
+def test_written_out_gauss_draws_what_random_gauss_draws():
+    """sensors._gauss3 replaces three Random.gauss calls on the per-tick path: the same numbers
+    bit for bit and the same generator state after, whichever half of a Box-Muller pair the
+    generator holds (single draws in between shift it), with zero and negative sigmas too."""
+    import random
+    from sitl.sensors import _gauss3
+    ours, theirs = random.Random("gauss3"), random.Random("gauss3")
+    for k in range(20000):
+        sigmas = ((0.1, 2.0, 0.0), (3.0, -1.0, 1e-9), (1.0, 1.0, 1.0))[k % 3]
+        assert _gauss3(ours, *sigmas) == tuple(theirs.gauss(0.0, s) for s in sigmas)
+        if k % 5 == 0:
+            assert ours.gauss(0.0, 0.5) == theirs.gauss(0.0, 0.5)
+        assert ours.getstate() == theirs.getstate()
+
+
 def test_one_sensors_figures_do_not_change_anothers_draws():
     base = load_profile("adis16448")
     others = [dataclasses.replace(base, gps_pos_sigma_h_m=5.0, baro_noise_pa=9.0, mag_noise_gauss=0.1),
