@@ -712,6 +712,8 @@ class PlantProcess:
         for name in ("_exchange_one", "_exchange_all"):
             prof.patch(self, name, "wait for the flight controller")
         prof.patch(self, "_truth_datagram", "truth output")
+        for v in self.vehicles:
+            prof.patch(v.sensors, "draw_ahead", "noise drawn ahead")
         prof.patch(self.pacer, "wait", "pacing")
 
     def _observe(self, t_us: int, events, truth_due: bool) -> None:
@@ -771,6 +773,7 @@ class PlantProcess:
         v.send(datagram, fc)
         if truth_due or events:
             self._observe(t_us, events, truth_due)
+        v.sensors.draw_ahead()              # the next step's noise, while the answer is computed
         now = monotonic()
         retransmit_at = now + RETRANSMIT_S
         lost_at = now + self.opts.fc_timeout_s
@@ -820,7 +823,9 @@ class PlantProcess:
             v.sent_at = now
         if truth_due or events:
             self._observe(t_us, events, truth_due)
-            now = monotonic()
+        for v in vehicles:
+            v.sensors.draw_ahead()          # the next step's noise, while the answers are computed
+        now = monotonic()
         pending = list(vehicles)
         lost_at = now + self.opts.fc_timeout_s
         spin_until = now + self.spin_s

@@ -233,6 +233,12 @@ class Sensors:
                                 or self._gyro_walk.active)
         self._accel_plain = not (any(self._accel_white) or self._accel_vib or any(self._accel_bias0)
                                  or self._accel_walk.active)
+        # The white noise can be drawn ahead (`draw_ahead`) only where it is all the sensor's
+        # stream draws per sample, at a fixed sigma: with no bias walk and no vibration.
+        self._gyro_ahead_ok = any(self._gyro_white) and not (self._gyro_vib or self._gyro_walk.active)
+        self._accel_ahead_ok = any(self._accel_white) and not (self._accel_vib or self._accel_walk.active)
+        self._gyro_ahead: Vec3 | None = None       # the next sample's white noise, drawn ahead
+        self._accel_ahead: Vec3 | None = None
         self._mag_period_us = _period_us(p.mag_rate_hz)
         self._baro_period_us = _period_us(p.baro_rate_hz)
         self._gps_period_us = _period_us(p.gps_rate_hz)
@@ -325,7 +331,9 @@ class Sensors:
                 gyro = self._last_gyro = rates
             else:
                 gyro = self._last_gyro = _imu(rates, self._gyro_bias0, self._gyro_walk,
-                                              self._gyro_white, self._gyro_vib, scale, self._rng[SensorUnit.GYRO])
+                                              self._gyro_white, self._gyro_vib, scale, self._rng[SensorUnit.GYRO],
+                                              self._gyro_ahead)
+                self._gyro_ahead = None
         # -- accel
         kind = self._fail_accel
         if kind is OFF:
@@ -339,7 +347,8 @@ class Sensors:
             else:
                 accel = self._last_accel = _imu(specific_force, self._accel_bias0, self._accel_walk,
                                                 self._accel_white, self._accel_vib, scale,
-                                                self._rng[SensorUnit.ACCEL])
+                                                self._rng[SensorUnit.ACCEL], self._accel_ahead)
+                self._accel_ahead = None
         # -- magnetometer, at its rate
         mag = self._last_mag
         if t_us >= self._next_mag_us:
@@ -371,6 +380,18 @@ class Sensors:
                     baro = self._baro(alt_amsl_m)
             self._last_baro = baro
         return InertialSample(accel, gyro, mag, baro[0], baro[1], baro[2], fields)
+
+    def draw_ahead(self) -> None:
+        """Draw the next IMU sample's white noise now, where that is all its sensor's stream
+        draws per sample; the next `inertial` adds it instead of drawing. The numbers are the
+        ones it would have drawn, in the same order from the same stream, whenever this is
+        called between two samples, and however often (a noise drawn ahead waits, through a
+        failure, until a sample uses it). The plant calls it right after sending a step's
+        datagram, so that the draws happen while the flight controller computes."""
+        if self._gyro_ahead_ok and self._gyro_ahead is None:
+            self._gyro_ahead = _gauss3(self._rng[SensorUnit.GYRO], *self._gyro_white)
+        if self._accel_ahead_ok and self._accel_ahead is None:
+            self._accel_ahead = _gauss3(self._rng[SensorUnit.ACCEL], *self._accel_white)
 
     def _baro(self, alt_m: float) -> tuple[float, float, float]:
         p = self.profile
@@ -429,10 +450,10 @@ class Sensors:
 
 
 def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None, scale: float,
-         rng: random.Random) -> Vec3:
+         rng: random.Random, ahead: Vec3 | None = None) -> Vec3:
     """One IMU reading: truth + turn-on bias + bias walk + white noise (with vibration, whose
-    sigma scales with thrust / weight and adds to the sensor's in variance). Written out per
-    axis: it runs every control tick."""
+    sigma scales with thrust / weight and adds to the sensor's in variance), the white noise
+    `ahead` if it was drawn ahead. Written out per axis: it runs every control tick."""
     bx, by, bz = bias0
     if walk.active:
         w = walk.step()
@@ -445,7 +466,7 @@ def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None,
         sx, sy, sz = (math.sqrt(sx * sx + vx * vx), math.sqrt(sy * sy + vy * vy),
                       math.sqrt(sz * sz + vz * vz))
     if sx or sy or sz:
-        nx, ny, nz = _gauss3(rng, sx, sy, sz)
+        nx, ny, nz = ahead if ahead is not None else _gauss3(rng, sx, sy, sz)
         return (true3[0] + bx + nx, true3[1] + by + ny, true3[2] + bz + nz)
     return (true3[0] + bx, true3[1] + by, true3[2] + bz)
 

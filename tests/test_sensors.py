@@ -405,6 +405,33 @@ def test_written_out_gauss_draws_what_random_gauss_draws():
         assert ours.getstate() == theirs.getstate()
 
 
+@pytest.mark.parametrize("profile", ["px4-gz", "adis16448"])
+def test_noise_drawn_ahead_is_the_noise_drawn_in_time(profile):
+    """Sensors.draw_ahead (the plant calls it after each send) changes no reading: called once,
+    twice or not at all between ticks, and across gyro and accel failures that skip draws.
+    (adis16448 has bias walks, so nothing may be drawn ahead there.)"""
+    def run(ahead: bool):
+        sen = Sensors(HOME, G, profile, seed=5)
+        st = state(pos_enu=(1.0, 2.0, 3.0), rates_flu=(0.1, -0.2, 0.3))
+        out = []
+        for k in range(400):
+            if k in (50, 120):
+                sen.inject_failure(SensorUnit.GYRO, FailureKind.OFF if k == 50 else FailureKind.STUCK)
+            if k in (80, 200):
+                sen.inject_failure(SensorUnit.GYRO if k == 200 else SensorUnit.ACCEL, FailureKind.OK)
+            if k == 90:
+                sen.inject_failure(SensorUnit.ACCEL, FailureKind.OFF)
+            s = st._replace(t_s=k * T)
+            out.append((sen.inertial(s), sen.gps_due(s)))
+            for _ in range(k % 3 if ahead else 0):
+                sen.draw_ahead()
+        return out
+    drawn_ahead, in_time = run(True), run(False)
+    assert drawn_ahead == in_time
+    # there is noise to draw: 250 fresh readings (150 ticks are off or stuck) and the zeros
+    assert len({r[0].gyro_frd_rad_s for r in in_time}) == 251
+
+
 def test_one_sensors_figures_do_not_change_anothers_draws():
     base = load_profile("adis16448")
     others = [dataclasses.replace(base, gps_pos_sigma_h_m=5.0, baro_noise_pa=9.0, mag_noise_gauss=0.1),
