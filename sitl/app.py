@@ -259,7 +259,8 @@ class Vehicle:
         self.sock: socket.socket | None = None
         self.bound = (opts.host, vo.port)   # the address the socket has, once open
         self.datagram = b""                 # this step's, for re-sending
-        self.truth = None                   # this step's ground truth (sitl.sensors.TruthSample)
+        self.state = None                   # this step's plant snapshot (sitl.plant.PlantState)
+        self._truth = None                  # its ground truth, once something asked for it
         self.retransmit_at = 0.0
         self.sent_at = 0.0
         self._parts = None                  # this step's encoder inputs (for reencode)
@@ -406,16 +407,25 @@ class Vehicle:
             for f in self.failures.due(t_s):
                 self.inject(f)
         sensors = self.sensors
-        state = self.plant.snapshot()
+        state = self.state = self.plant.snapshot()
         # The sensor model schedules the fixes (its rate, measured at the first step at or
         # after each mark, delivered after its delay); at most one is due per step while the
         # GPS rate is below the control rate, and the newest wins if ever two are.
         fixes = sensors.gps_due(state)
-        truth = self.truth = sensors.truth(state)
+        # The ground truth only when the flight controller flies on it; for the observers it
+        # is made from the same snapshot after the datagram has gone (the `truth` property).
+        truth = self._truth = sensors.truth(state) if self.truth_to_fc else None
         inertial, gps = sensors.inertial(state, truth), (fixes[-1] if fixes else None)
         self._parts = (t_us, inertial, gps, self.truth_to_fc)
-        self.datagram = self.encoder.step(t_us, inertial, truth if self.truth_to_fc else None, gps)
+        self.datagram = self.encoder.step(t_us, inertial, truth, gps)
         return state
+
+    @property
+    def truth(self):
+        """This step's ground truth (sitl.sensors.TruthSample), computed at the first ask."""
+        if self._truth is None:
+            self._truth = self.sensors.truth(self.state)
+        return self._truth
 
     def reencode(self) -> None:
         """Step 0 again, for a new claimant: the same bytes, with or without the ground truth
@@ -626,7 +636,6 @@ class PlantProcess:
         OK = Status.OK
         truth_out = opts.truth_out
         truth_every = max(1, round(1e6 / opts.truth_hz / period_us)) if truth_out else 0
-        out = v0                            # the truth output leaves from vehicle 0's socket
         self._wall0 = time.monotonic()
         self._cpu0 = time.process_time()
         if self.profile:
@@ -636,6 +645,8 @@ class PlantProcess:
         while True:
             t_us = self.steps * period_us
             t_s = t_us * 1e-6
+            # the observers' ground truth of this step, unless it went out at a lapsed attempt
+            truth_due = bool(truth_every) and self.steps % truth_every == 0 and not again
             if again:
                 for v in vehicles:
                     v.reencode()
@@ -648,7 +659,7 @@ class PlantProcess:
             pacer.wait(t_s, rlist, serve)
             pacer.release(t_s)
             try:
-                cmds = exchange(t_us)
+                cmds = exchange(t_us, events, truth_due)
             except _ClaimLapsed as lapsed:
                 for v in lapsed.args[0]:
                     v.lapse(vehicles)
@@ -665,13 +676,6 @@ class PlantProcess:
                 self._cpu0 = time.process_time()
                 pacer.start(0.0)
                 continue
-            if truth_every and self.steps % truth_every == 0:
-                # to the observers, while the flight controllers compute the next step
-                data = self._truth_datagram(t_us)
-                for addr in truth_out:
-                    out.send(data, addr)
-            if events:
-                self._report(events)
             for v, cmd in zip(vehicles, cmds):
                 plant = v.plant
                 step = plant.step
@@ -708,7 +712,22 @@ class PlantProcess:
         for name in ("_exchange_one", "_exchange_all"):
             prof.patch(self, name, "wait for the flight controller")
         prof.patch(self, "_truth_datagram", "truth output")
+        for v in self.vehicles:
+            prof.patch(v.sensors, "draw_ahead", "noise drawn ahead")
         prof.patch(self.pacer, "wait", "pacing")
+
+    def _observe(self, t_us: int, events, truth_due: bool) -> None:
+        """What the observers get of step t_us: its ground truth when due, then its collisions.
+        The exchange calls this right after sending the step's datagrams, so that it runs while
+        the flight controllers compute their answers instead of between an answer and the next
+        step's datagram."""
+        if truth_due:
+            data = self._truth_datagram(t_us)
+            out = self.vehicles[0]          # the truth output leaves from vehicle 0's socket
+            for addr in self.opts.truth_out:
+                out.send(data, addr)
+        if events:
+            self._report(events)
 
     def _truth_datagram(self, t_us: int) -> bytes:
         """Every vehicle's HIL_STATE_QUATERNION + LOCAL_POSITION_NED (from its system id), and
@@ -744,14 +763,17 @@ class PlantProcess:
             for addr in self.opts.truth_out:
                 self.vehicles[0].send(data, addr)
 
-    def _exchange_one(self, t_us: int):
-        """The world of one: send step t_us and return the motor commands of its matching
-        actuator message (in a list), re-sending every RETRANSMIT_S; raise _FcLost after
-        fc_timeout_s."""
+    def _exchange_one(self, t_us: int, events=(), truth_due: bool = False):
+        """The world of one: send step t_us, then serve the observers (`_observe`), and return
+        the motor commands of its matching actuator message (in a list), re-sending every
+        RETRANSMIT_S; raise _FcLost after fc_timeout_s."""
         v = self.vehicles[0]
         datagram = v.datagram
         fc, recv, handle, monotonic = v.fc_addr, v.recv, v.handle, time.monotonic
         v.send(datagram, fc)
+        if truth_due or events:
+            self._observe(t_us, events, truth_due)
+        v.sensors.draw_ahead()              # the next step's noise, while the answer is computed
         now = monotonic()
         retransmit_at = now + RETRANSMIT_S
         lost_at = now + self.opts.fc_timeout_s
@@ -780,10 +802,11 @@ class PlantProcess:
                 v.retransmits += 1
                 retransmit_at = now + RETRANSMIT_S
 
-    def _exchange_all(self, t_us: int) -> list:
-        """Send step t_us to every vehicle and return their motor commands once every matching
-        actuator message is in, re-sending each vehicle's step every RETRANSMIT_S; raise
-        _FcLost naming the silent ones after fc_timeout_s.
+    def _exchange_all(self, t_us: int, events=(), truth_due: bool = False) -> list:
+        """Send step t_us to every vehicle, then serve the observers (`_observe`), and return
+        their motor commands once every matching actuator message is in, re-sending each
+        vehicle's step every RETRANSMIT_S; raise _FcLost naming the silent ones after
+        fc_timeout_s.
 
         A vehicle's socket is not read again in this exchange once it has answered: whatever
         its flight controller sends after its answer (a failure to inject, say) is handled in
@@ -798,6 +821,11 @@ class PlantProcess:
             v.send(v.datagram, v.fc_addr)
             v.retransmit_at = now + RETRANSMIT_S
             v.sent_at = now
+        if truth_due or events:
+            self._observe(t_us, events, truth_due)
+        for v in vehicles:
+            v.sensors.draw_ahead()          # the next step's noise, while the answers are computed
+        now = monotonic()
         pending = list(vehicles)
         lost_at = now + self.opts.fc_timeout_s
         spin_until = now + self.spin_s

@@ -152,6 +152,7 @@ _FAIL_ATTR = {SensorUnit.GYRO: "_fail_gyro", SensorUnit.ACCEL: "_fail_accel", Se
               SensorUnit.BARO: "_fail_baro", SensorUnit.GPS: "_fail_gps"}
 _NO_FIX = (GPS_FIX_NONE, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), math.nan, math.nan, 0)
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_TWO_PI = 2.0 * math.pi            # random.TWOPI
 
 
 class _Markov:
@@ -232,6 +233,12 @@ class Sensors:
                                 or self._gyro_walk.active)
         self._accel_plain = not (any(self._accel_white) or self._accel_vib or any(self._accel_bias0)
                                  or self._accel_walk.active)
+        # The white noise can be drawn ahead (`draw_ahead`) only where it is all the sensor's
+        # stream draws per sample, at a fixed sigma: with no bias walk and no vibration.
+        self._gyro_ahead_ok = any(self._gyro_white) and not (self._gyro_vib or self._gyro_walk.active)
+        self._accel_ahead_ok = any(self._accel_white) and not (self._accel_vib or self._accel_walk.active)
+        self._gyro_ahead: Vec3 | None = None       # the next sample's white noise, drawn ahead
+        self._accel_ahead: Vec3 | None = None
         self._mag_period_us = _period_us(p.mag_rate_hz)
         self._baro_period_us = _period_us(p.baro_rate_hz)
         self._gps_period_us = _period_us(p.gps_rate_hz)
@@ -248,8 +255,6 @@ class Sensors:
         self.reset_schedule()
         self._fail_gyro = self._fail_accel = self._fail_mag = self._fail_baro = self._fail_gps = FailureKind.OK
         self._gps_offset_ned_m: Vec3 = _ZERO3
-        self._gauss_gyro = rg.gauss
-        self._gauss_accel = ra.gauss
 
     def reset_schedule(self) -> None:
         """Forget when each sensor last refreshed and the fixes in flight (a restart at t = 0)."""
@@ -287,6 +292,11 @@ class Sensors:
         f_flu = quat_rotate_inverse(state.quat_enu_flu, (a[0], a[1], a[2] + self.g_m_s2))
         return flu_to_frd(f_flu)
 
+    def altitude_amsl_m(self, state) -> float:
+        """The true altitude AMSL: the one `truth()` gets from `Home.to_global`, which is
+        home's altitude less the NED down coordinate."""
+        return self.home.alt_m - enu_to_ned(state.pos_enu_m)[2]
+
     def mag_frd_gauss_exact(self, state) -> Vec3:
         return flu_to_frd(quat_rotate_inverse(state.quat_enu_flu, self.mag_field_enu_gauss))
 
@@ -294,9 +304,15 @@ class Sensors:
     def inertial(self, state, truth: TruthSample | None = None) -> InertialSample:
         """IMU, magnetometer and barometer readings for HIL_SENSOR at the snapshot's time. Call
         once per control tick. Pass the step's `truth` (from truth()) to reuse its specific force,
-        rates and altitude instead of computing them again."""
+        rates and altitude instead of computing them again; without it only those three are
+        computed (the same values truth() would give), not the whole truth: in a flight on
+        sensors nobody needs the rest before the step's datagram has gone."""
         if truth is None:
-            truth = self.truth(state)
+            rates = rates_flu_to_frd(state.rates_flu_rad_s)
+            specific_force = self.specific_force_frd_m_s2(state)
+            alt_amsl_m = None                 # computed when the barometer refreshes
+        else:
+            rates, specific_force, alt_amsl_m = truth.rates_frd_rad_s, truth.accel_frd_m_s2, truth.alt_amsl_m
         t_us = int(round(state.t_s * 1e6))
         fields = 0
         scale = 0.0
@@ -312,10 +328,12 @@ class Sensors:
             if kind is STUCK:
                 gyro = self._last_gyro
             elif self._gyro_plain:
-                gyro = self._last_gyro = truth.rates_frd_rad_s
+                gyro = self._last_gyro = rates
             else:
-                gyro = self._last_gyro = _imu(truth.rates_frd_rad_s, self._gyro_bias0, self._gyro_walk,
-                                              self._gyro_white, self._gyro_vib, scale, self._gauss_gyro)
+                gyro = self._last_gyro = _imu(rates, self._gyro_bias0, self._gyro_walk,
+                                              self._gyro_white, self._gyro_vib, scale, self._rng[SensorUnit.GYRO],
+                                              self._gyro_ahead)
+                self._gyro_ahead = None
         # -- accel
         kind = self._fail_accel
         if kind is OFF:
@@ -325,10 +343,12 @@ class Sensors:
             if kind is STUCK:
                 accel = self._last_accel
             elif self._accel_plain:
-                accel = self._last_accel = truth.accel_frd_m_s2
+                accel = self._last_accel = specific_force
             else:
-                accel = self._last_accel = _imu(truth.accel_frd_m_s2, self._accel_bias0, self._accel_walk,
-                                                self._accel_white, self._accel_vib, scale, self._gauss_accel)
+                accel = self._last_accel = _imu(specific_force, self._accel_bias0, self._accel_walk,
+                                                self._accel_white, self._accel_vib, scale,
+                                                self._rng[SensorUnit.ACCEL], self._accel_ahead)
+                self._accel_ahead = None
         # -- magnetometer, at its rate
         mag = self._last_mag
         if t_us >= self._next_mag_us:
@@ -342,8 +362,8 @@ class Sensors:
                     mag = self.mag_frd_gauss_exact(state)
                     sd = self.profile.mag_noise_gauss
                     if sd > 0.0:
-                        gauss = self._rng[SensorUnit.MAG].gauss
-                        mag = (mag[0] + gauss(0.0, sd), mag[1] + gauss(0.0, sd), mag[2] + gauss(0.0, sd))
+                        nx, ny, nz = _gauss3(self._rng[SensorUnit.MAG], sd, sd, sd)
+                        mag = (mag[0] + nx, mag[1] + ny, mag[2] + nz)
             self._last_mag = mag
         # -- barometer, at its rate
         baro = self._last_baro
@@ -355,9 +375,23 @@ class Sensors:
             else:
                 fields |= FIELDS_BARO
                 if kind is not STUCK:
-                    baro = self._baro(truth.alt_amsl_m)
+                    if alt_amsl_m is None:
+                        alt_amsl_m = self.altitude_amsl_m(state)
+                    baro = self._baro(alt_amsl_m)
             self._last_baro = baro
         return InertialSample(accel, gyro, mag, baro[0], baro[1], baro[2], fields)
+
+    def draw_ahead(self) -> None:
+        """Draw the next IMU sample's white noise now, where that is all its sensor's stream
+        draws per sample; the next `inertial` adds it instead of drawing. The numbers are the
+        ones it would have drawn, in the same order from the same stream, whenever this is
+        called between two samples, and however often (a noise drawn ahead waits, through a
+        failure, until a sample uses it). The plant calls it right after sending a step's
+        datagram, so that the draws happen while the flight controller computes."""
+        if self._gyro_ahead_ok and self._gyro_ahead is None:
+            self._gyro_ahead = _gauss3(self._rng[SensorUnit.GYRO], *self._gyro_white)
+        if self._accel_ahead_ok and self._accel_ahead is None:
+            self._accel_ahead = _gauss3(self._rng[SensorUnit.ACCEL], *self._accel_white)
 
     def _baro(self, alt_m: float) -> tuple[float, float, float]:
         p = self.profile
@@ -416,10 +450,10 @@ class Sensors:
 
 
 def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None, scale: float,
-         gauss) -> Vec3:
+         rng: random.Random, ahead: Vec3 | None = None) -> Vec3:
     """One IMU reading: truth + turn-on bias + bias walk + white noise (with vibration, whose
-    sigma scales with thrust / weight and adds to the sensor's in variance). Written out per
-    axis: it runs every control tick."""
+    sigma scales with thrust / weight and adds to the sensor's in variance), the white noise
+    `ahead` if it was drawn ahead. Written out per axis: it runs every control tick."""
     bx, by, bz = bias0
     if walk.active:
         w = walk.step()
@@ -432,8 +466,28 @@ def _imu(true3: Vec3, bias0: Vec3, walk: _Markov, white: Vec3, vib: Vec3 | None,
         sx, sy, sz = (math.sqrt(sx * sx + vx * vx), math.sqrt(sy * sy + vy * vy),
                       math.sqrt(sz * sz + vz * vz))
     if sx or sy or sz:
-        return (true3[0] + bx + gauss(0.0, sx), true3[1] + by + gauss(0.0, sy), true3[2] + bz + gauss(0.0, sz))
+        nx, ny, nz = ahead if ahead is not None else _gauss3(rng, sx, sy, sz)
+        return (true3[0] + bx + nx, true3[1] + by + ny, true3[2] + bz + nz)
     return (true3[0] + bx, true3[1] + by, true3[2] + bz)
+
+
+def _gauss3(rng: random.Random, sx: float, sy: float, sz: float) -> Vec3:
+    """(rng.gauss(0.0, sx), rng.gauss(0.0, sy), rng.gauss(0.0, sz)), drawn in that order: the
+    same numbers, and the same state of `rng` after, as CPython's Random.gauss (Box-Muller in
+    pairs, the second of a pair kept in `gauss_next`), written out because three calls took
+    1.0 us of every IMU sample against 0.7 us. tests/test_sensors.py pins it to Random.gauss."""
+    rand = rng.random
+    z = rng.gauss_next
+    x2pi = rand() * _TWO_PI
+    g2rad = math.sqrt(-2.0 * math.log(1.0 - rand()))
+    if z is None:                  # two pairs: this one gives x and y, the next z and a spare
+        x, y = math.cos(x2pi) * g2rad, math.sin(x2pi) * g2rad
+        x2pi = rand() * _TWO_PI
+        g2rad = math.sqrt(-2.0 * math.log(1.0 - rand()))
+        rng.gauss_next = math.sin(x2pi) * g2rad
+        return (0.0 + x * sx, 0.0 + y * sy, 0.0 + math.cos(x2pi) * g2rad * sz)
+    rng.gauss_next = None          # the spare gives x, one new pair y and z
+    return (0.0 + z * sx, 0.0 + math.cos(x2pi) * g2rad * sy, 0.0 + math.sin(x2pi) * g2rad * sz)
 
 
 def _walk_sigmas(walk3, tau_s: float):

@@ -65,7 +65,7 @@ def ticks(sen: Sensors, n: int, st: PlantState | None = None, t0: float = 0.0):
     st = st or state()
     out = []
     for k in range(n):
-        s = dataclasses.replace(st, t_s=t0 + k * T)
+        s = st._replace(t_s=t0 + k * T)
         out.append((sen.inertial(s), sen.gps_due(s)))
     return out
 
@@ -175,7 +175,7 @@ def test_zero_noise_gives_the_exact_model_every_time():
                rates_flu=(0.4, 0.5, 0.6))
     first = sen.inertial(st)
     for k in range(1, 10):
-        assert sen.inertial(dataclasses.replace(st, t_s=k * T)) == first
+        assert sen.inertial(st._replace(t_s=k * T)) == first
     truth = sen.truth(st)
     assert first.accel_frd_m_s2 == truth.accel_frd_m_s2
     assert first.pressure_alt_m == truth.alt_amsl_m
@@ -317,7 +317,7 @@ def test_gps_error_is_gauss_markov_and_eph_tells_the_truth():
     st = state(pos_enu=(0.0, 0.0, 10.0), vel_enu=(1.0, 0.0, 0.0))
     errs, vel_errs, eph, epv = [], [], set(), set()
     for k in range(4000):
-        for f in sen.gps_due(dataclasses.replace(st, t_s=k * 0.1)):
+        for f in sen.gps_due(st._replace(t_s=k * 0.1)):
             n, e, d = HOME.to_local(f.lat_deg, f.lon_deg, f.alt_amsl_m)
             errs.append((n, e, d + 10.0))
             vel_errs.append((f.vel_ned_m_s[0], f.vel_ned_m_s[1] - 1.0, f.vel_ned_m_s[2]))
@@ -388,6 +388,48 @@ def test_noise_is_seeded_and_deterministic():
     assert a == b
     assert a != c
     assert len({r[0].accel_frd_m_s2 for r in a}) == 200     # it is noise: every draw differs
+
+
+def test_written_out_gauss_draws_what_random_gauss_draws():
+    """sensors._gauss3 replaces three Random.gauss calls on the per-tick path: the same numbers
+    bit for bit and the same generator state after, whichever half of a Box-Muller pair the
+    generator holds (single draws in between shift it), with zero and negative sigmas too."""
+    import random
+    from sitl.sensors import _gauss3
+    ours, theirs = random.Random("gauss3"), random.Random("gauss3")
+    for k in range(20000):
+        sigmas = ((0.1, 2.0, 0.0), (3.0, -1.0, 1e-9), (1.0, 1.0, 1.0))[k % 3]
+        assert _gauss3(ours, *sigmas) == tuple(theirs.gauss(0.0, s) for s in sigmas)
+        if k % 5 == 0:
+            assert ours.gauss(0.0, 0.5) == theirs.gauss(0.0, 0.5)
+        assert ours.getstate() == theirs.getstate()
+
+
+@pytest.mark.parametrize("profile", ["px4-gz", "adis16448"])
+def test_noise_drawn_ahead_is_the_noise_drawn_in_time(profile):
+    """Sensors.draw_ahead (the plant calls it after each send) changes no reading: called once,
+    twice or not at all between ticks, and across gyro and accel failures that skip draws.
+    (adis16448 has bias walks, so nothing may be drawn ahead there.)"""
+    def run(ahead: bool):
+        sen = Sensors(HOME, G, profile, seed=5)
+        st = state(pos_enu=(1.0, 2.0, 3.0), rates_flu=(0.1, -0.2, 0.3))
+        out = []
+        for k in range(400):
+            if k in (50, 120):
+                sen.inject_failure(SensorUnit.GYRO, FailureKind.OFF if k == 50 else FailureKind.STUCK)
+            if k in (80, 200):
+                sen.inject_failure(SensorUnit.GYRO if k == 200 else SensorUnit.ACCEL, FailureKind.OK)
+            if k == 90:
+                sen.inject_failure(SensorUnit.ACCEL, FailureKind.OFF)
+            s = st._replace(t_s=k * T)
+            out.append((sen.inertial(s), sen.gps_due(s)))
+            for _ in range(k % 3 if ahead else 0):
+                sen.draw_ahead()
+        return out
+    drawn_ahead, in_time = run(True), run(False)
+    assert drawn_ahead == in_time
+    # there is noise to draw: 250 fresh readings (150 ticks are off or stuck) and the zeros
+    assert len({r[0].gyro_frd_rad_s for r in in_time}) == 251
 
 
 def test_one_sensors_figures_do_not_change_anothers_draws():
