@@ -254,6 +254,7 @@ class Ekf:
         the in-process paper cases, whose vehicle starts at rest in free air."""
         p = self.params
         self._pending = False
+        self._euler_of = self._euler = None      # the output attitude _publish last converted
         self._aligned = False
         self._state: VehicleState | None = None
         self._t_imu = None                       # time of the last accepted IMU sample (us)
@@ -623,7 +624,9 @@ class Ekf:
     def _publish(self) -> None:
         bgx, bgy, bgz = self._bg
         qo, gyro = self._qo, self._gyro_prev
-        self._state = VehicleState(self._t_imu, self._po, self._vo, qo, quat_to_euler(qo),
+        if qo is not self._euler_of:             # (catch_up publishes the same attitude again)
+            self._euler_of, self._euler = qo, quat_to_euler(qo)
+        self._state = VehicleState(self._t_imu, self._po, self._vo, qo, self._euler,
                                    (gyro[0] - bgx, gyro[1] - bgy, gyro[2] - bgz))
 
     def _predict(self, dth, dvr, dt) -> None:
