@@ -796,7 +796,9 @@ class Ekf:
             phi[3:6, 12:15] = b
         phi[6:9, 9:12] = b
         pn = phi @ self._P @ phi.T
-        pn[_DIAG, _DIAG] += self._q_rate * dt
+        # the diagonal through a strided view of the flat array: the same additions as
+        # indexing it with arange(16) twice, without the index arrays' gather and scatter
+        pn.flat[::N_STATES + 1] += self._q_rate * dt
         pn += pn.T
         pn *= 0.5
         self._P = pn
@@ -1019,7 +1021,6 @@ class Ekf:
         self._inject()
 
 
-_DIAG = np.arange(N_STATES)
 _PHI_TEMPLATE = np.eye(N_STATES)
 
 
