@@ -626,8 +626,10 @@ class Ekf:
         qo, gyro = self._qo, self._gyro_prev
         if qo is not self._euler_of:             # (catch_up publishes the same attitude again)
             self._euler_of, self._euler = qo, quat_to_euler(qo)
-        self._state = VehicleState(self._t_imu, self._po, self._vo, qo, self._euler,
-                                   (gyro[0] - bgx, gyro[1] - bgy, gyro[2] - bgz))
+        # tuple.__new__ fills the named tuple without its generated Python __new__ (0.2 of its
+        # 0.4 us, twice a sample), as quadcommon.fastmav fills its frames
+        self._state = _new_tuple(VehicleState, (self._t_imu, self._po, self._vo, qo, self._euler,
+                                                (gyro[0] - bgx, gyro[1] - bgy, gyro[2] - bgz)))
 
     def _predict(self, dth, dvr, dt) -> None:
         """Nominal state at the horizon over one IMU interval (scalar: runs every sample)."""
@@ -834,7 +836,7 @@ class Ekf:
         k = pht / s
         dx = self._dx
         dx += k * (innov - dx[i])
-        P -= np.outer(k, pht)
+        P -= _outer(k, pht)
 
     def _inject(self) -> None:
         """Move the error estimate into the nominal state (and reset it to zero)."""
@@ -957,7 +959,7 @@ class Ekf:
             k = pht / s
             dx = self._dx
             dx += k * (innov - dx[2] - dx[IBB])
-            P -= np.outer(k, pht)
+            P -= _outer(k, pht)
             self._inject()
         elif ok:
             # Without GPS height the baro is the height reference (PX4's EKF2_HGT_REF falls back
@@ -967,8 +969,8 @@ class Ekf:
             k[IBB] = 0.0
             dx = self._dx
             dx += k * (innov - dx[2] - dx[IBB])
-            khp = np.outer(k, pht)
-            P += -khp - khp.T + s * np.outer(k, k)
+            khp = _outer(k, pht)
+            P += -khp - khp.T + s * _outer(k, k)
             self._inject()
         self._track[Source.BARO].record(t_obs, (innov,), (s,), (ratio,), ok)
 
@@ -999,7 +1001,7 @@ class Ekf:
             k = pht / s
             dx = self._dx
             dx += k * (innov - float(h @ dx[IT:IT + 3]))
-            P -= np.outer(k, pht)
+            P -= _outer(k, pht)
             self._inject()
         self._track[Source.MAG].record(t_obs, (innov,), (s,), (ratio,), ok)
 
@@ -1022,6 +1024,10 @@ class Ekf:
 
 
 _PHI_TEMPLATE = np.eye(N_STATES)
+# np.outer(a, b) is multiply(a[:, None], b[None, :]) behind a Python wrapper (ravel, asarray)
+# that costs 1 us of its 2.7 us per 16-vector pair; the ufunc's outer gives the same products
+_outer = np.multiply.outer
+_new_tuple = tuple.__new__
 
 
 def _step(q, dx, dy, dz, ux, uy, uz):

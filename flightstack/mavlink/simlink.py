@@ -25,6 +25,7 @@ ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 LOCKSTEP_FLAG = 1
 PLANT_COMPONENT = 51                    # the plant's side of a vehicle (its system id: instance i's is i + 1)
 U16_UNKNOWN = 65535
+_new_tuple = tuple.__new__
 
 
 class SensorTick(NamedTuple):
@@ -94,9 +95,11 @@ class SimLinkCodec:
                 item = frame_of(item)   # pymavlink's: signed, or MAVLink 1, or another message
             msg_id, m = item.msg_id, item.fields
             if msg_id == HIL_SENSOR_ID:
-                out.append(SensorTick(m.time_usec, ImuSample(
+                # (tuple.__new__: the named tuples without their generated Python __new__, as
+                # fastmav fills `m`; 0.2 us each, every tick)
+                out.append(_new_tuple(SensorTick, (m.time_usec, _new_tuple(ImuSample, (
                     m.time_usec, (m.xacc, m.yacc, m.zacc), (m.xgyro, m.ygyro, m.zgyro), (m.xmag, m.ymag, m.zmag),
-                    m.abs_pressure, m.pressure_alt, m.temperature, m.fields_updated)))
+                    m.abs_pressure, m.pressure_alt, m.temperature, m.fields_updated)))))
             elif msg_id == HSQ_ID:
                 quat = m
             elif msg_id == LPN_ID:
