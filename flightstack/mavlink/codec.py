@@ -6,14 +6,12 @@ frame) is decoded, bad bytes are counted, and nothing carries over into the next
 from __future__ import annotations
 
 import os
-from operator import attrgetter
 
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from flightstack.mavlink.signing import SignatureChecker  # noqa: E402
-from quadcommon.fastmav import FastEncoder  # noqa: E402
 
 SYSTEM_ID = 1                   # the default; the process's own (--system-id, --instance) is passed where needed
 AUTOPILOT_COMPONENT = 1
@@ -75,36 +73,3 @@ class Codec:
         else:
             self._rx = self.mav
             self.signatures = None
-
-
-class FramePacker:
-    """`msg.pack(mav)` for an endpoint that never signs and never advances its sequence (the
-    ground-station side's frames are packed once with seq 0 and stamped per destination,
-    framing.py): the same bytes. A message without char[] fields goes through
-    `quadcommon.fastmav` (one struct call: 1.3 to 1.9 us a frame against pymavlink's 3.6 to
-    4.7 us, tests/test_gcs_packer.py); the rest (STATUSTEXT, PARAM_VALUE, DEBUG_VECT, ...)
-    through pymavlink. Raises what pymavlink's pack raises on a value out of range."""
-
-    def __init__(self, system: int, component: int):
-        self.system, self.component = system, component
-        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
-        # per message class: (its fast encoder, its fields in constructor order), or None
-        self._fast: dict[type, tuple | None] = {}
-
-    def pack(self, msg) -> bytes:
-        cls = type(msg)
-        fast = self._fast.get(cls, False)
-        if fast is False:
-            fast = self._fast[cls] = self._fast_path(cls)
-        if fast is None:
-            return msg.pack(self.mav)
-        enc, values = fast
-        enc.seq = 0                        # as pymavlink's pack, which does not advance it
-        return enc.encode(cls.id, values(msg))
-
-    def _fast_path(self, cls: type) -> tuple | None:
-        if "char" in cls.fieldtypes:
-            return None
-        names = cls.fieldnames
-        values = attrgetter(*names) if len(names) > 1 else (lambda m, n=names[0]: (getattr(m, n),))
-        return FastEncoder(self.system, self.component, (cls.id,)), values

@@ -11,7 +11,7 @@ from flightstack import limits
 from flightstack.core import FlightCore
 from flightstack.events import ACCEPTED, Event, Reply, Result, Severity
 from flightstack.mavlink import commands as cmds
-from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, FramePacker, mavlink
+from flightstack.mavlink.codec import AUTOPILOT_COMPONENT, SYSTEM_ID, Codec, mavlink
 from flightstack.mavlink.framing import Signer
 from flightstack.mavlink.links import Link
 from flightstack.mavlink.logproto import LogProtocol, LogRecorder
@@ -60,7 +60,7 @@ class GcsServer:
         self.codec = Codec(system_id)
         # Frames are encoded once, unsigned and with seq 0; each link stamps (and signs) them
         # per destination (framing.py).
-        self._packer = FramePacker(system_id, AUTOPILOT_COMPONENT)
+        self._encoder = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=AUTOPILOT_COMPONENT)
         signer = None
         if signing_key is not None:
             self.codec.set_signing(signing_key)
@@ -91,7 +91,7 @@ class GcsServer:
         encoding error must never stop the vehicle. Values are bounded where they enter
         (flightstack.limits); this is the last line, and it says so in the log."""
         try:
-            return self._packer.pack(msg)
+            return msg.pack(self._encoder)
         except (struct.error, OverflowError, ValueError, TypeError) as exc:
             self._encode_failed(msg.get_type(), exc)
             return b""
