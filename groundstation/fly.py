@@ -160,8 +160,10 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
                 e, nn, u = ned_to_enu(p)
                 print(f"{prefix}  t={gcs.sim_time:7.2f} s  mode {gcs.mode:8s} pos ENU ({e:6.2f}, {nn:6.2f}, "
                       f"{u:6.2f}) m", flush=True)
-        with gcs.lock:
-            gcs.lock.wait(0.05)
+        # A nap, not a wait on the reader's condition: that would wake this thread for every
+        # frame (thousands a second at --speed max), and on two cores each wake-up is taken
+        # from the SITL pair's polling. 20 ms of wall time is well under a frame of progress.
+        time.sleep(0.02)
     say(f"{prefix}mission complete at t={gcs.sim_time:.1f} s ({len(reached)}/{len(plan.items)} items reached"
         + (", landed and disarmed)" if ends_on_ground else ")"), quiet)
     return dict(t_start=t_start, t_end=gcs.sim_time, reached=reached, complete=complete,
