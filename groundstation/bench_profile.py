@@ -59,7 +59,8 @@ def spiral_flight(tmp: Path, profile: bool = False, tag: str = "spiral", timeout
         why = sitl.wait_ready(30.0)
         if why:
             raise RuntimeError(f"SITL did not start: {why}")
-        gcs.wait_text("Disarmed after landing", timeout=timeout_s)
+        # the ground station reads every frame; this thread looks for the end every 20 ms
+        gcs.wait_text("Disarmed after landing", timeout=timeout_s, nap=0.02)
         t_end = gcs.sim_time
     finally:
         gcs.close()

@@ -197,8 +197,10 @@ class Gcs:
                     raise TimeoutError(f"condition not met within {timeout:g} s of wall time")
                 self.lock.wait(min(left, 0.2))
 
-    def wait_text(self, *parts: str, timeout: float = 10.0) -> str:
-        """A STATUSTEXT (already received or coming) that contains every one of `parts`."""
+    def wait_text(self, *parts: str, timeout: float = 10.0, nap: float | None = None) -> str:
+        """A STATUSTEXT (already received or coming) that contains every one of `parts`.
+        `nap`: look every `nap` seconds instead of at every frame the reader signals (a long
+        wait at --speed max, where thousands of wake-ups a second would take CPU from the pair)."""
         deadline = time.monotonic() + timeout
         with self.lock:
             while True:
@@ -208,7 +210,14 @@ class Gcs:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError(f"no STATUSTEXT with {parts}; got {self.statustexts[-5:]}")
-                self.lock.wait(min(left, 0.1))
+                if nap is None:
+                    self.lock.wait(min(left, 0.1))
+                else:
+                    self.lock.release()
+                    try:
+                        time.sleep(min(left, nap))
+                    finally:
+                        self.lock.acquire()
 
     def wait_heartbeats_sent(self, n: int, timeout: float = 10.0) -> None:
         """Until this client has sent n heartbeats in all (they go out at 1 Hz of wall time)."""
