@@ -55,10 +55,7 @@ def _pair(tmp: Path, speed: str, **kw):
     log = open(tmp / f"sitl-{speed}.log", "w")
     sitl = Sitl(cfg, log=log)
     try:
-        sitl.start()
-        why = sitl.wait_ready(30.0)
-        if why:
-            raise RuntimeError(f"SITL did not start: {why}")
+        sitl.start_ready(30.0)
         gcs.wait_heartbeat(10.0)
     except BaseException:
         gcs.close()

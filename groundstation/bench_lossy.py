@@ -53,10 +53,7 @@ def measure(losses=(0.1, 0.2, 0.4), sizes=(10, 100, 500), trials: int = 3, seed:
         with tempfile.TemporaryDirectory() as d:
             log_file = open(Path(d) / "sitl.log", "w")
             sitl = Sitl(cfg, log=log_file)
-            sitl.start()
-            why = sitl.wait_ready(30.0)
-            if why:
-                raise RuntimeError(f"SITL did not start: {why}")
+            sitl.start_ready(30.0)
             clean.wait_heartbeat(10.0)
             for loss, client in zip(losses, clients):
                 client.wait_heartbeat(30.0)

@@ -41,10 +41,7 @@ def world_figures(tmp: Path, n: int, sim_s: float = SIM_S) -> dict:
     log = open(tmp / f"world-{n}.log", "w")
     sitl = Sitl(cfg, log=log)
     try:
-        sitl.start()
-        why = sitl.wait_ready(120.0)
-        if why:
-            raise RuntimeError(f"the world of {n} did not start: {why}")
+        sitl.start_ready(120.0)
         t0 = time.monotonic()
         gcs.wait_for(lambda m: gcs.sim_time >= sim_s, None, timeout=60.0 + 30.0 * n * sim_s / 10.0)
         wall = time.monotonic() - t0

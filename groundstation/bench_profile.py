@@ -55,10 +55,7 @@ def spiral_flight(tmp: Path, profile: bool = False, tag: str = "spiral", timeout
     log = open(tmp / f"sitl-{tag}.log", "w")
     sitl = Sitl(cfg, log=log)
     try:
-        sitl.start()
-        why = sitl.wait_ready(30.0)
-        if why:
-            raise RuntimeError(f"SITL did not start: {why}")
+        sitl.start_ready(30.0)
         # the ground station reads every frame; this thread looks for the end every 20 ms
         gcs.wait_text("Disarmed after landing", timeout=timeout_s, nap=0.02)
         t_end = gcs.sim_time

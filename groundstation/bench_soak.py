@@ -66,10 +66,7 @@ def soak(tmp: Path, duration_s: float = SOAK_S, out=sys.stdout) -> dict:
     sitl = Sitl(cfg, log=log)
     samples = []                        # (wall s, sim s, plant RSS MB, flight controller RSS MB)
     try:
-        sitl.start()
-        why = sitl.wait_ready(30.0)
-        if why:
-            raise RuntimeError(f"SITL did not start: {why}")
+        sitl.start_ready(30.0)
         plant, fc = sitl.plant.pid, sitl.fc.pid
         next_report = 0.0
         while True:

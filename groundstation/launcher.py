@@ -270,6 +270,14 @@ class Sitl:
         for cmd in fc_cmds:
             self.fcs.append(subprocess.Popen(cmd, stdout=out, stderr=err, preexec_fn=_child_setup(cpu), env=env))
 
+    def start_ready(self, timeout_s: float) -> None:
+        """start, then wait_ready; RuntimeError with the reason if the pair or world did not
+        come up (the caller still stops it, as after any other failure)."""
+        self.start()
+        why = self.wait_ready(timeout_s)
+        if why:
+            raise RuntimeError(f"SITL did not start: {why}")
+
     def names(self) -> list[tuple[str, subprocess.Popen]]:
         """Every process with the name a message gives it."""
         if self.cfg.vehicles == 1:
