@@ -61,33 +61,52 @@ def _instance_file(path: str, instance: int) -> str:
     return str(mine)
 
 
+_HANDED_OUT: set[int] = set()
+
+
+def _ephemeral_floor() -> int:
+    """The first port of the kernel's range for sockets bound to port 0."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
 def free_udp_ports(n: int) -> int:
-    """The first of n consecutive UDP ports that are free now (for a world's sim or API ports)."""
+    """The first of n consecutive UDP ports that are free now (for a world's sim or API ports).
+
+    They are drawn below the kernel's ephemeral range, so that no socket bound to port 0 (the
+    launcher's monitor, a flight controller's sim link) can take one before the process meant for
+    it binds it, and never overlap a port this process handed out before."""
     import random
     rng = random.Random()
-    for _ in range(200):
-        base = rng.randrange(20000, 60000 - n)
+    low = _ephemeral_floor()
+    lo, hi = (15000, low - n) if low - n > 16000 else (20000, 60000 - n)
+    for _ in range(500):
+        base = rng.randrange(lo, hi)
+        ports = range(base, base + n)
+        if any(p in _HANDED_OUT for p in ports):
+            continue
         socks = []
         try:
-            for p in range(base, base + n):
+            for p in ports:
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(s)
                 s.bind(("127.0.0.1", p))
-            return base
         except OSError:
             continue
         finally:
             for s in socks:
                 s.close()
+        _HANDED_OUT.update(ports)
+        return base
     raise OSError(f"no {n} consecutive free UDP ports found")
 
 
 def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    """One UDP port that is free now, chosen as free_udp_ports chooses."""
+    return free_udp_ports(1)
 
 
 @dataclass

@@ -243,8 +243,13 @@ def test_launcher_prints_a_ready_line_per_vehicle_and_stops_them_all_or_names_th
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True)
         lines = [proc.stdout.readline().strip() for _ in range(4)]
-        assert lines == [f"READY vehicle {i} sysid {i + 1} gcs udp:127.0.0.1:{gcs} api udp:127.0.0.1:{api + i}"
-                         for i in range(3)] + ["READY all"], lines
+        want = [f"READY vehicle {i} sysid {i + 1} gcs udp:127.0.0.1:{gcs} api udp:127.0.0.1:{api + i}"
+                for i in range(3)] + ["READY all"]
+        if lines != want:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            assert lines == want, proc.stderr.read()
         return proc, sim
 
     proc, _ = launch()
@@ -322,3 +327,15 @@ def test_the_swarm_example_flies_three_vehicles_in_formation_with_pymavlink_only
                if line.startswith(("import ", "from "))}
     assert imports <= {"__future__", "argparse", "math", "os", "struct", "subprocess", "sys", "threading", "time",
                        "pymavlink"}, imports
+
+
+def test_free_port_blocks_stay_clear_of_the_ephemeral_range_and_of_each_other():
+    # the processes bind their own sockets to port 0 after the ports were chosen: a chosen port
+    # from the kernel's ephemeral range could be taken by one of them before its owner binds it
+    from groundstation import launcher
+    blocks = [range(b, b + 3) for b in (launcher.free_udp_ports(3) for _ in range(200))]
+    ports = [p for b in blocks for p in b] + [launcher.free_udp_port() for _ in range(50)]
+    assert len(set(ports)) == len(ports)                     # no two hand-outs overlap
+    floor = launcher._ephemeral_floor()
+    if floor > 16003:
+        assert max(ports) < floor
