@@ -61,7 +61,10 @@ def _instance_file(path: str, instance: int) -> str:
     return str(mine)
 
 
-_HANDED_OUT: set[int] = set()
+# The ports handed out lately: not handed out again while their owners may still be starting.
+# Bounded, so that a long sweep (two ports a run) never runs out of the range below.
+_RECENT = 4096
+_HANDED_OUT: dict[int, None] = {}
 
 
 def _ephemeral_floor() -> int:
@@ -78,7 +81,7 @@ def free_udp_ports(n: int) -> int:
 
     They are drawn below the kernel's ephemeral range, so that no socket bound to port 0 (the
     launcher's monitor, a flight controller's sim link) can take one before the process meant for
-    it binds it, and never overlap a port this process handed out before."""
+    it binds it, and never overlap one of the last few thousand this process handed out."""
     import random
     rng = random.Random()
     low = _ephemeral_floor()
@@ -99,7 +102,10 @@ def free_udp_ports(n: int) -> int:
         finally:
             for s in socks:
                 s.close()
-        _HANDED_OUT.update(ports)
+        for p in ports:
+            _HANDED_OUT[p] = None
+        while len(_HANDED_OUT) > _RECENT:
+            del _HANDED_OUT[next(iter(_HANDED_OUT))]
         return base
     raise OSError(f"no {n} consecutive free UDP ports found")
 

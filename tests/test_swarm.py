@@ -329,7 +329,7 @@ def test_the_swarm_example_flies_three_vehicles_in_formation_with_pymavlink_only
                        "pymavlink"}, imports
 
 
-def test_free_port_blocks_stay_clear_of_the_ephemeral_range_and_of_each_other():
+def test_free_port_blocks_stay_clear_of_the_ephemeral_range_and_of_each_other_and_never_run_out():
     # the processes bind their own sockets to port 0 after the ports were chosen: a chosen port
     # from the kernel's ephemeral range could be taken by one of them before its owner binds it
     from groundstation import launcher
@@ -339,3 +339,5 @@ def test_free_port_blocks_stay_clear_of_the_ephemeral_range_and_of_each_other():
     floor = launcher._ephemeral_floor()
     if floor > 16003:
         assert max(ports) < floor
+    for _ in range(20000):                   # a long sweep, two ports a run: never runs out
+        launcher.free_udp_port()
