@@ -183,6 +183,11 @@ def print_profile(flight: dict, inproc: dict, ekf_us: float | None = None, out=s
       f"{inproc['step_us']:.1f} us\n")
     pw = flight["plant_profile"]
     fw = flight["fc_profile"]
+    d = pw.get("step_us")
+    if d:
+        w(f"  the steps' wall time (the plant's exchanges): median {d['p50']:.0f} us, p90 {d['p90']:.0f}, "
+          f"p99 {d['p99']:.0f}, p99.9 {d['p99.9']:.0f}, longest {d['max']:.0f}; mean {d['mean']:.1f} us, of which "
+          f"{d['slowest_1pct_of_mean']:.1f} us is the slowest 1 % of steps' excess\n")
     w(f"  (wrapped calls per step: plant {pw['wrapped_calls'] / max(pw['steps'], 1):.1f}, flight controller "
       f"{fw['wrapped_calls'] / max(fw['steps'], 1):.1f}; about 0.3 us each is the profiler's own cost)\n")
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Callable
 
 OTHER = "other"
+HIST_US = 20000                  # step intervals are binned to the µs up to 20 ms; longer ones share the last bin
 
 
 class Profile:
@@ -30,13 +31,70 @@ class Profile:
         self._stack = [OTHER]
         self._mark = clock()
         self._start = self._mark
+        self._hist: list[int] | None = None      # step intervals, µs bins (mark_steps)
+        self._last_step: float | None = None
+        self._longest = 0.0
 
     def start(self) -> None:
         """Forget everything so far: measure from now (the first lockstep step, say)."""
         for k in self.seconds:
             self.seconds[k] = 0.0
             self.calls[k] = 0
+        if self._hist is not None:
+            self._hist = [0] * (HIST_US + 1)
+        self._last_step, self._longest = None, 0.0
         self._mark = self._start = self.clock()
+
+    def mark_steps(self, obj, name: str) -> None:
+        """Take each call of `obj.name` (one a step) as the start of a step, and keep the
+        distribution of the intervals between them: `report`'s "step_us". Its time is charged to
+        whatever phase is running, as the rest of the caller's."""
+        fn = getattr(obj, name)
+        self._hist = [0] * (HIST_US + 1)
+        clock, prof = self.clock, self
+
+        def marked(*args, **kwargs):
+            now = clock()
+            last = prof._last_step
+            prof._last_step = now
+            if last is not None:
+                dt = now - last
+                us = round(dt * 1e6)
+                prof._hist[us if us < HIST_US else HIST_US] += 1
+                if dt > prof._longest:
+                    prof._longest = dt
+            return fn(*args, **kwargs)
+        marked.__wrapped__ = fn
+        setattr(obj, name, marked)
+
+    def _step_distribution(self) -> dict | None:
+        """Percentiles of the step intervals (µs, to the bin), the longest, the mean, and how
+        much of the mean the slowest 1 % of steps make (their excess over the rest's mean)."""
+        hist = self._hist
+        n = sum(hist) if hist is not None else 0
+        if not n:
+            return None
+        out: dict = {"steps": n}
+        want = [("p50", 0.50), ("p90", 0.90), ("p99", 0.99), ("p99.9", 0.999)]
+        seen, k = 0, 0
+        total, slow_n, slow_sum = 0.0, 0, 0.0
+        cut = n - max(1, n // 100)                # the steps ranked above this are the slowest 1 %
+        for us, c in enumerate(hist):
+            if not c:
+                continue
+            mid = us if us < HIST_US else self._longest * 1e6
+            while k < len(want) and seen + c >= want[k][1] * n:
+                out[want[k][0]] = float(us)
+                k += 1
+            above = max(0, seen + c - max(seen, cut))
+            slow_n += above
+            slow_sum += above * mid
+            total += c * mid
+            seen += c
+        mean = total / n
+        rest = (total - slow_sum) / (n - slow_n) if n > slow_n else mean
+        out.update(max=self._longest * 1e6, mean=mean, slowest_1pct_of_mean=(slow_sum - slow_n * rest) / n)
+        return out
 
     def wrap(self, fn: Callable, phase: str) -> Callable:
         """`fn`, charging its time (less that of wrapped calls inside it) to `phase`."""
@@ -78,4 +136,5 @@ class Profile:
             "wrapped_calls": sum(self.calls.values()),
             "per_step_us": {k: v / n * 1e6 for k, v in sorted(seconds.items(), key=lambda kv: -kv[1])},
             "calls_per_step": {k: c / n for k, c in self.calls.items() if k != OTHER},
+            "step_us": self._step_distribution(),
         }

@@ -711,6 +711,8 @@ class PlantProcess:
             prof.patch(v, "handle", "handle answer")
         for name in ("_exchange_one", "_exchange_all"):
             prof.patch(self, name, "wait for the flight controller")
+        # each step has one exchange: the intervals between them are the steps' wall times
+        prof.mark_steps(self, "_exchange_one" if len(self.vehicles) == 1 else "_exchange_all")
         prof.patch(self, "_truth_datagram", "truth output")
         for v in self.vehicles:
             prof.patch(v.sensors, "draw_ahead", "noise drawn ahead")
