@@ -11,6 +11,10 @@ counted twice. Each wrapped call costs two clock reads and a Python frame, about
 with a dozen per step that is a few microseconds of a step of a hundred or more, and the
 report carries the count of wrapped calls so that the overhead can be estimated.
 
+`mark_steps` marks one call a step (the plant's exchange): the report then also gives the
+distribution of the steps' wall times, which shows whether a mean is made by every step or by a
+few slow ones.
+
 This module is pure: the clock is injected (the processes pass time.perf_counter).
 """
 from __future__ import annotations
