@@ -817,10 +817,19 @@ CLASSIC = Path(sys.prefix) / "mavsdk-classic"          # scripts/_venv.sh instal
 
 
 def free_tcp_port() -> int:
+    """A TCP port free now, drawn as the UDP ones are (below the ephemeral range, where no
+    connect() of another process can take it before mavsdk_server binds it)."""
     import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    from groundstation.launcher import free_udp_ports
+    for _ in range(100):
+        port = free_udp_ports(1)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    raise OSError("no free TCP port found")
 
 
 def test_mavsdk_classic_api_flies_the_standard_offboard_sequence_10_times(tmp_path):
