@@ -130,6 +130,11 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
     complete = False
     n = start
     last_status = 0.0
+    # The simulated time of the newest timestamped message before each one, in arrival order:
+    # an event (MISSION_ITEM_REACHED carries no time) is dated where it came in the stream,
+    # not when this loop, which naps, got round to it (up to a third of a second later at
+    # --speed max).
+    t_stream = t_start
     while True:
         with gcs.lock:
             new = gcs._since(n)
@@ -138,9 +143,12 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
             last_texts = len(gcs.statustexts)
         for m in new:
             t = m.get_type()
+            tb = getattr(m, "time_boot_ms", None)
+            if tb is not None and t != "SYSTEM_TIME" and tb / 1000.0 > t_stream:
+                t_stream = tb / 1000.0
             if t == "MISSION_ITEM_REACHED" and m.seq not in reached:
-                reached[m.seq] = gcs.sim_time
-                say(f"{prefix}  t={gcs.sim_time:7.2f} s  reached item {m.seq}/{len(plan.items) - 1}", quiet)
+                reached[m.seq] = t_stream
+                say(f"{prefix}  t={t_stream:7.2f} s  reached item {m.seq}/{len(plan.items) - 1}", quiet)
             elif t == "MISSION_CURRENT" and m.mission_state == STATE_COMPLETE:
                 complete = True
         for text in texts:

@@ -53,7 +53,12 @@ def test_step_timed_step_holds_each_level_within_bands(tmp_path):
     assert r.returncode == 0, r.stderr
     levels = m["levels"]
     assert [lv["target_m"] for lv in levels] == [[1.2, 1.2, 1.2], [0.2, 0.2, 0.2], [3.7, 3.7, 3.7]]
-    for lv, band in zip(levels, (0.07, 0.09, 0.09)):           # true: measured 26 / 37 / 33 mm
+    # each level is dated where its MISSION_ITEM_REACHED came in the telemetry, on the timed
+    # schedule (MIS_START_T = 25 s, 5 s holds); the 20 Hz ATTITUDE stream dates it to 50 ms
+    at = [m["reached"][str(lv["seq"])] for lv in levels]
+    assert 25.0 - 0.06 <= at[0] < 25.5, at
+    assert all(abs(b - a - 5.0) <= 0.06 for a, b in zip(at, at[1:])), at
+    for lv, band in zip(levels, (0.07, 0.09, 0.09)):           # true: measured 26 / 36 / 33 mm
         assert lv["max_err_true_m"] < band, lv
     assert m["disarmed"]                                       # the mission ends with a landing
 
