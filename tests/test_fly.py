@@ -98,7 +98,11 @@ def test_autostart_flights_on_noisy_sensors_are_identical_run_to_run_and_the_see
             p.gcs.wait_text("Disarmed after landing", timeout=90)
             with p.gcs.lock:
                 ms = p.gcs._since(0)
-            return {(m.get_type(), m.time_boot_ms): m.to_dict() for m in ms
+            # the record ends at the disarm text: the pair flies on while this thread wakes, and on
+            # a busy machine it woke 0.5 s simulated late at --speed 20 (CI: 954 against 935)
+            end = next(i for i, m in enumerate(ms)
+                       if m.get_type() == "STATUSTEXT" and m.text == "Disarmed after landing")
+            return {(m.get_type(), m.time_boot_ms): m.to_dict() for m in ms[:end]
                     if m.get_type() in ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED")}
         finally:
             p.close()
