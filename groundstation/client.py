@@ -238,15 +238,25 @@ class Gcs:
         self.wait_for(lambda m: self.sim_time >= end, None, timeout)
 
     def collect(self, types, sim_seconds: float, timeout: float = 120.0) -> list:
-        """All messages of `types` over the next `sim_seconds` of simulated time."""
+        """All messages of `types` over the next `sim_seconds` of simulated time: those that
+        arrive before the first message stamped at or after the window's end. The window is
+        cut by the stamps, not by when this thread wakes up, because the vehicle flies on in
+        the meantime (up to 0.3 s simulated on a busy machine at --speed max)."""
         types = {types} if isinstance(types, str) else set(types)
         with self.lock:
             n = self.count
-            end = self.sim_time + sim_seconds
-        self.wait_for(lambda m: self.sim_time >= end, None, timeout)
+            end_ms = self.time_boot_ms + sim_seconds * 1000.0
+        self.wait_for(lambda m: self.time_boot_ms >= end_ms, None, timeout)
+        out = []
         with self.lock:
             ms = self._since(n)
-        return [m for m in ms if m.get_type() in types]
+        for m in ms:
+            tb = getattr(m, "time_boot_ms", None)
+            if tb is not None and tb >= end_ms and m.get_type() != "SYSTEM_TIME":
+                break
+            if m.get_type() in types:
+                out.append(m)
+        return out
 
     def clear_texts(self) -> None:
         with self.lock:

@@ -47,6 +47,9 @@ class Track:
 class TruthListener:
     def __init__(self, port: int = 0, keep: int = 1_000_000):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # 4 MiB, as the ground station's (the kernel may cap it at net.core.rmem_max): the
+        # default ~200 kB holds only about a quarter second of truth at --speed max
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
