@@ -120,7 +120,7 @@ def _vehicle_defs(cascade: str) -> list[ParamDef]:
         D("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "GCS heartbeat loss timeout (wall clock)"),
         D("NAV_DLL_ACT", 1, 0, 3, "", "GCS loss action while armed: 0 none, 1 hold, 2 return, 3 land",
           integer=True, choices=tuple(DLL_ACTIONS)),
-        D("COM_OF_LOSS_T", 0.5, 0.1, 10.0, "s", "offboard setpoint loss timeout (wall clock)"),
+        D("COM_OF_LOSS_T", 1.0, 0.1, 10.0, "s", "offboard setpoint loss timeout (wall clock), PX4's default"),
         D("COM_OBL_RC_ACT", 5, 0, 5, "", "offboard loss action: 0 or 1 or 5 hold, 3 return, 4 land",
           integer=True, choices=tuple(OBL_ACTIONS)),
         D("MOT_IDLE", 0.05, 0.0, 0.3, "", "motor command while armed on the ground"),
