@@ -151,22 +151,42 @@ class MavProxy:
         return n
 
     def expect(self, pattern: str, timeout: float, since: int = 0) -> re.Match:
-        """The first console line from `since` on that matches; fails with the console."""
+        """The first console line from `since` on that matches, other than the commands typed
+        (`send` echoes them with " >>> "); fails with the console."""
+        m = self.search(pattern, timeout, since)
+        if m is None:
+            why = "MAVProxy exited" if self.p.poll() is not None else f"not within {timeout:g} s"
+            pytest.fail(f"MAVProxy console: no line matching {pattern!r} ({why})\n{self.console()}")
+        return m
+
+    def search(self, pattern: str, timeout: float, since: int = 0) -> re.Match | None:
+        """As expect, but None when no line matches within the timeout."""
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout
         i = since
         with self.cond:
             while True:
                 while i < len(self.lines):
-                    m = rx.search(self.lines[i])
+                    line = self.lines[i]
+                    m = None if " >>> " in line else rx.search(line)
                     if m:
                         return m
                     i += 1
                 left = deadline - time.monotonic()
                 if left <= 0 or self.p.poll() is not None:
-                    why = "MAVProxy exited" if self.p.poll() is not None else f"not within {timeout:g} s"
-                    pytest.fail(f"MAVProxy console: no line matching {pattern!r} ({why})\n{self.console()}")
+                    return None
                 self.cond.wait(min(left, 0.1))
+
+    def until_shown(self, command: str, pattern: str, timeout: float) -> re.Match:
+        """Type `command` every second until a line after it matches (MAVProxy shows a value
+        it set only once the vehicle's PARAM_VALUE echo has come back)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            m = self.search(pattern, 1.0, self.send(command))
+            if m is not None:
+                return m
+            if time.monotonic() > deadline or self.p.poll() is not None:
+                return self.expect(pattern, 0.0, self.mark())
 
     def console(self, last: int = 80) -> str:
         with self.cond:
@@ -881,12 +901,10 @@ def test_mavproxy_sets_and_shows_typed_parameters(tmp_path):
             mp.expect(r"Received (\d+) parameters", 20.0)
             at = mp.send("param show NAV_DLL_ACT")
             mp.expect(r"NAV_DLL_ACT\s+1(\.0+)?\s*$", 5.0, at)          # 1, not a denormal float
-            at = mp.send("param set NAV_DLL_ACT 2")
-            mp.expect(r"NAV_DLL_ACT\s+2(\.0+)?\s*$|NAV_DLL_ACT.*(changed|=).*2\b", 5.0, at)
-            at = mp.send("param set ADRC_X_KP 2.5")
-            time.sleep(0.5)
-            at = mp.send("param show ADRC_X_KP")
-            mp.expect(r"ADRC_X_KP\s+2\.5", 5.0, at)
+            mp.send("param set NAV_DLL_ACT 2")
+            mp.until_shown("param show NAV_DLL_ACT", r"NAV_DLL_ACT\s+2(\.0+)?\s*$", 10.0)   # 2, an integer
+            mp.send("param set ADRC_X_KP 2.5")
+            mp.until_shown("param show ADRC_X_KP", r"ADRC_X_KP\s+2\.5", 10.0)
             assert api.param_get("NAV_DLL_ACT") == 2 and api.param_types["NAV_DLL_ACT"] == 6   # INT32
             assert api.param_get("ADRC_X_KP") == pytest.approx(2.5)
             bad = re.findall(r".*(?:can't send|refused|ERROR).*", mp.console(last=10**6))
