@@ -5,7 +5,9 @@ vehicle flies on the EKF and the px4-gz sensors; what it did is measured on the 
 from __future__ import annotations
 
 import math
+import re
 import time
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import common as M
@@ -27,26 +29,32 @@ def _texts(tlog) -> list[str]:
     return out
 
 
-def test_gps_off_by_command_in_flight_lands_within_5_m_of_where_it_was_and_disarms():
+def test_gps_off_by_command_in_the_hover_lands_within_1_m_of_where_it_was_and_disarms():
     p = Pair()
     try:
         g = p.gcs
         g.param_set("SYS_FAILURE_EN", 1)
         plan = load_mission(ROOT / "missions/failure-mag.yaml")       # its square, without its failure
-        g.param_set("MIS_TRAJ", plan.mis_traj)
-        missionclient.upload(g, plan.items)
-        assert g.command(M.MAV_CMD_MISSION_START, 0, len(plan.items) - 1) == M.MAV_RESULT_ACCEPTED
+        items = list(plan.items)
+        assert items[1].command == M.MAV_CMD_NAV_WAYPOINT
+        items[1] = replace(items[1], param1=12.0)  # a long hold at the first corner: the command
+        g.param_set("MIS_TRAJ", plan.mis_traj)     # comes in the hover however late this thread is
+        missionclient.upload(g, items)
+        assert g.command(M.MAV_CMD_MISSION_START, 0, len(items) - 1) == M.MAV_RESULT_ACCEPTED
         g.wait_for(lambda m: m.seq == 1, "MISSION_ITEM_REACHED", timeout=60)   # the first corner
         g.wait_sim(2.0)
-        where = p.true_ned()
-        assert where is not None and -where[2] > 4.0                 # in the air, at the corner
         assert g.command(M.MAV_CMD_INJECT_FAILURE, 4, 1, 0) == M.MAV_RESULT_ACCEPTED   # GPS off
         g.wait_text("Failsafe", "GPS lost", timeout=30)
         g.wait_text("Disarmed", timeout=90)
         time.sleep(0.3)
+        # where it was: the plant's truth when the plant switched the GPS off
+        t_off = float(re.search(r"failure injected at t=([0-9.]+) s: gps", p.log()).group(1))
+        at_off = p.truth.at(t_off)
+        where = at_off.pos_ned_m
+        assert -where[2] > 4.0 and math.hypot(*at_off.vel_ned_m_s) < 0.3   # in the hover at the corner
         end = p.true_ned()
         assert -end[2] < 0.1                                         # on the ground
-        assert math.hypot(end[0] - where[0], end[1] - where[1]) < 5.0   # measured 0.1-0.3 m
+        assert math.hypot(end[0] - where[0], end[1] - where[1]) < 1.0   # measured 0.31-0.37 m
         assert not g.armed
     finally:
         p.close()

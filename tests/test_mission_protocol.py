@@ -192,10 +192,13 @@ def test_set_current_and_mission_current(pair):
     g.mav.mission_set_current_send(1, 1, 2)
     g._wait_after(n, lambda m: m.seq == 2, "MISSION_CURRENT", 5)
     assert g.command(224, 99) == M.MAV_RESULT_DENIED
+    # each wait looks at everything since the start command, so that none misses its message
+    # while this thread wakes from the one before (the flight goes on meanwhile)
+    n = g.count
     assert g.command(300, 0, 0) == M.MAV_RESULT_ACCEPTED     # MISSION_START also arms
-    g.wait_for(lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, "HEARTBEAT", timeout=5)
-    g.wait_for(lambda m: m.mission_state == 3 and m.mission_mode == 1, "MISSION_CURRENT", timeout=10)
-    g.wait_for(lambda m: m.seq == 1, "MISSION_ITEM_REACHED", timeout=30)
+    g._wait_after(n, lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, "HEARTBEAT", 5)
+    g._wait_after(n, lambda m: m.mission_state == 3 and m.mission_mode == 1, "MISSION_CURRENT", 10)
+    g._wait_after(n, lambda m: m.seq == 1, "MISSION_ITEM_REACHED", 30)
 
 
 def test_legacy_mission_messages(pair):

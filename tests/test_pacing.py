@@ -186,8 +186,9 @@ def test_real_clock_and_real_select_keep_to_the_deadlines():
         elapsed = time.monotonic() - start
         assert served == [b"x"]
         # absolute deadlines: the last release is due 100 periods after the first, however
-        # late single wake-ups were (this machine may be busy with other tests)
-        assert elapsed == pytest.approx(100 * T, abs=0.03)
+        # late single wake-ups were; never early, and late only by the last wake-up (this VM
+        # can deschedule a process for ~0.1 s when it is busy with other tests)
+        assert 100 * T - 0.001 <= elapsed < 100 * T + 0.1, elapsed
         assert pacer.stats().released == 101 and pacer.stats().slips == 0
     finally:
         a.close()

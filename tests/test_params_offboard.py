@@ -141,12 +141,17 @@ class Offboard:
 
 
 def _jump_time(g: Gcs, sp: Offboard, east_m: float) -> float:
-    """Simulated seconds until the vehicle covers 90 % of a jump of the setpoint east_m east."""
-    start = g.position_ned()[1]
-    t0 = g.sim_time
-    sp.target[1] = start + east_m
-    g.wait_for(lambda m: abs(m.y - sp.target[1]) < 0.1 * abs(east_m), "LOCAL_POSITION_NED", timeout=60)
-    return g.sim_time - t0
+    """Simulated seconds until the vehicle covers 90 % of a jump of the setpoint east_m east,
+    from the first POSITION_TARGET_LOCAL_NED that shows the new setpoint to the estimate that
+    reaches it, both by their own stamps (the setpoint thread sends at 20 Hz of wall time, up
+    to a second simulated after the target changes, and this thread wakes late too)."""
+    goal = g.position_ned()[1] + east_m
+    n = g.count
+    sp.target[1] = goal
+    target = g._wait_after(n, lambda m: abs(m.y - goal) < 1e-3, "POSITION_TARGET_LOCAL_NED", 60)
+    hit = g._wait_after(n, lambda m: m.time_boot_ms > target.time_boot_ms and abs(m.y - goal) < 0.1 * abs(east_m),
+                        "LOCAL_POSITION_NED", 60)
+    return (hit.time_boot_ms - target.time_boot_ms) / 1000.0
 
 
 def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
@@ -171,7 +176,7 @@ def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
         slow = _jump_time(g, sp, -6.0)
     finally:
         sp.close()
-    assert slow > 1.8 * fast, (fast, slow)
+    assert slow > 2.0 * fast, (fast, slow)                     # measured 2.8 s and 7.0 s
 
 
 def test_offboard_needs_fresh_setpoints_tracks_them_and_holds_on_loss(pair):
@@ -231,40 +236,47 @@ def test_offboard_body_and_offset_frames_follow_the_heading(pair):
     east = math.pi / 2
     cmd = {"frame": M.MAV_FRAME_LOCAL_NED, "mask": pos_yaw, "pos": here, "vel": (0, 0, 0)}
     stop = threading.Event()
+    sent = threading.Event()                     # the first setpoint is out
+    lock = threading.Lock()                      # one setpoint at a time, of the cmd in force
 
     def run():                                   # 20 Hz of wall time, as MAVSDK streams
         while not stop.is_set():
-            c = dict(cmd)
-            if c["frame"] is not None:
-                _send(g, c["frame"], c["mask"], c["pos"], c["vel"], east)
+            with lock:
+                if cmd["frame"] is not None:
+                    _send(g, cmd["frame"], cmd["mask"], cmd["pos"], cmd["vel"], east)
+                    sent.set()
             time.sleep(0.05)
+
+    def set_cmd(**kw):
+        with lock:
+            cmd.update(kw)
 
     def offset(frame, d):
         """One setpoint in an offset frame; the stream goes on at the target it gave."""
-        cmd["frame"] = None
-        time.sleep(0.06)
+        with lock:
+            cmd["frame"] = None                  # no setpoint of the old target after this
         n = g.count
         _send(g, frame, pos_yaw, d, yaw=east)
         t = g._wait_after(n, lambda m: abs(m.x - cmd["pos"][0]) > 0.5 or abs(m.y - cmd["pos"][1]) > 0.5
                           or abs(m.z - cmd["pos"][2]) > 0.5, "POSITION_TARGET_LOCAL_NED", 5)
-        cmd.update(frame=M.MAV_FRAME_LOCAL_NED, pos=(t.x, t.y, t.z))
+        set_cmd(frame=M.MAV_FRAME_LOCAL_NED, pos=(t.x, t.y, t.z))
         return t
 
     th = threading.Thread(target=run, daemon=True)
     th.start()
     try:
-        time.sleep(0.1)
+        assert sent.wait(5.0)                    # setpoints flowing: the mode switch is allowed
         assert g.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
         g.wait_for(lambda m: abs(m.yaw - east) < 0.02, "ATTITUDE", timeout=30)
         g.wait_sim(2.0)
         # heading east, 1 m/s forward and 0.5 m/s right: east 1 m/s and south 0.5 m/s
-        cmd.update(frame=M.MAV_FRAME_BODY_NED, mask=vel_yaw, vel=(1.0, 0.5, 0.0))
+        set_cmd(frame=M.MAV_FRAME_BODY_NED, mask=vel_yaw, vel=(1.0, 0.5, 0.0))
         g.wait_sim(3.0)
         v = g.collect("LOCAL_POSITION_NED", 2.0)
         vn = sum(m.vx for m in v) / len(v)
         ve = sum(m.vy for m in v) / len(v)
         assert abs(ve - 1.0) < 0.05 and abs(vn + 0.5) < 0.05, (vn, ve)
-        cmd.update(frame=M.MAV_FRAME_LOCAL_NED, mask=pos_yaw, pos=g.position_ned())
+        set_cmd(frame=M.MAV_FRAME_LOCAL_NED, mask=pos_yaw, pos=g.position_ned())
         g.wait_sim(3.0)
         # 2 m forward of the vehicle (BODY_OFFSET_NED): 2 m east of it
         start = g.position_ned()

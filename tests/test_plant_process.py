@@ -383,7 +383,7 @@ def test_retransmits_after_a_quarter_second_without_an_answer(start_plant, fc_fa
     second = fc.step(timeout=2.0)
     t2 = time.monotonic()
     assert first.raw == last.raw and second.raw == last.raw        # the same step, byte for byte
-    assert 0.2 < t1 - t0 < 0.6 and 0.2 < t2 - t1 < 0.6
+    assert 0.15 < t1 - t0 < 0.6 and 0.15 < t2 - t1 < 0.6          # 0.25 s; this VM can deschedule us ~0.1 s
     fc.answer(last.time_usec)
     assert fc.step().time_usec == last.time_usec + PERIOD_US      # and the lockstep goes on
     assert plant.stop() == 0
@@ -546,7 +546,7 @@ def test_flight_controller_loss_exits_3_with_one_line(start_plant, fc_factory):
     code = plant.wait(timeout=10.0)
     elapsed = time.monotonic() - silent_since
     assert code == 3
-    assert 0.9 < elapsed < 2.5
+    assert 0.75 < elapsed < 2.5                                   # 1.0 s, counted from the plant's last send
     assert plant.lines[-1] == ("sitl: error: flight controller lost: no HIL_ACTUATOR_CONTROLS "
                                "for t=0.006 s in 1.0 s")
     assert not any("Traceback" in l for l in plant.lines)

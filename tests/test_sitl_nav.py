@@ -84,7 +84,11 @@ def test_do_change_speed_mid_leg_of_a_mission(pair):
     speed = np.array([math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1]) for s in truth])
     assert np.abs(speed - 2.0).max() < 0.07, (speed.min(), speed.max())  # measured: 23 mm/s
     # the next leg flies at it too
-    g.wait_for(lambda m: m.seq == 2, "MISSION_CURRENT", timeout=60)
-    g.wait_sim(3.0)
-    ref = g.latest["POSITION_TARGET_LOCAL_NED"]
+    # (3 s into it by the stamps: the leg is 10 m, so a late look would see it slow down to its end)
+    n = g.count
+    leg = g._wait_after(n, lambda m: m.seq == 2, "MISSION_CURRENT", 60)
+    with g.lock:            # MISSION_CURRENT has no stamp: the newest stamp before it dates it
+        ms = g._since(n)
+    t_leg = max(m.time_boot_ms for m in ms[:ms.index(leg)] if hasattr(m, "time_boot_ms"))
+    ref = g._wait_after(n, lambda m: m.time_boot_ms >= t_leg + 3000, "POSITION_TARGET_LOCAL_NED", 60)
     assert math.hypot(ref.vx, ref.vy) == pytest.approx(2.0, abs=1e-3)

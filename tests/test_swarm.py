@@ -129,12 +129,15 @@ def test_three_vehicles_fly_their_missions_at_once_in_one_lockstep(fleet_factory
     assert g2.command(M.MAV_CMD_INJECT_FAILURE, 4, 1, 0) == M.MAV_RESULT_ACCEPTED    # gps, off
     g2.wait_sim(0.5)
     fixes = {k: [m.time_usec for m in g.collect("GPS_RAW_INT", 3.0)] for k, g in enumerate(f.gcs)}
-    assert len(fixes[1]) > 10 and max(fixes[1]) < (t_off + 0.5) * 1e6, (t_off, fixes[1][-3:])
-    for k in (0, 2):
-        assert len(set(fixes[k])) > 10 and max(fixes[k]) > (t_off + 3.0) * 1e6, fixes[k][-3:]   # 5 Hz
     log = f.log()
-    assert re.search(r"sitl: vehicle 1: failure injected at t=[\d.]+ s: gps off", log)
-    assert len(re.findall(r"failure injected", log)) == 1
+    # the plant's time of the injection, however long the command took to get there
+    at = re.search(r"sitl: vehicle 1: failure injected at t=([\d.]+) s: gps off", log)
+    assert at and len(re.findall(r"failure injected", log)) == 1, log
+    t_inj = float(at.group(1))
+    assert t_off <= t_inj < t_off + 2.0, (t_off, t_inj)
+    assert len(fixes[1]) > 10 and max(fixes[1]) <= t_inj * 1e6, (t_inj, fixes[1][-3:])
+    for k in (0, 2):
+        assert len(set(fixes[k])) > 10 and max(fixes[k]) > (t_inj + 1.0) * 1e6, fixes[k][-3:]   # 5 Hz
 
 
 def _autostart_truth(fleet_factory, tmp_path, speed, seed=7):
