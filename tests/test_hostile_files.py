@@ -12,7 +12,8 @@ import pytest
 
 from tests.sitl_harness import ROOT
 
-LOAD_S = 1.0                 # wall time a refusal may take, in process
+LOAD_S = 1.0                 # CPU time a refusal may take, in process (not wall time: a busy
+                             # machine stretched a 0.3 s refusal to 1.5 s of wall time)
 PEAK_BYTES = 64 << 20        # resident memory it may add to the interpreter's
 
 _LAUGHS = 'a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n' + "".join(
@@ -116,7 +117,7 @@ def _alarm(signum, frame):
     raise TimeoutError("still loading after 10 s")
 signal.signal(signal.SIGALRM, _alarm)
 for loader, path in json.loads(sys.stdin.read()):
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     signal.alarm(10)
     try:
         LOADERS[loader](path)
@@ -127,7 +128,7 @@ for loader, path in json.loads(sys.stdin.read()):
         msg = "UNEXPECTED " + type(exc).__name__ + ": " + str(exc)[:200]
     finally:
         signal.alarm(0)
-    print(json.dumps({"loader": loader, "path": path, "msg": msg, "s": time.perf_counter() - t0,
+    print(json.dumps({"loader": loader, "path": path, "msg": msg, "s": time.process_time() - t0,
                       "rss_kb": rss()}), flush=True)
 """
 
@@ -154,7 +155,7 @@ def test_a_hostile_file_is_refused_with_its_line_quickly_and_in_bounded_memory(f
     assert re.match(rf"^{re.escape(str(path))}:\d+: \S", msg), msg
     assert "\n" not in msg and len(msg) < 300, msg
     assert expect in msg, msg
-    assert r["s"] < LOAD_S, (r["s"], msg)
+    assert r["s"] < LOAD_S, (r["s"], msg)                  # measured: 0.33 s at most
     assert (r["rss_kb"] - baseline_kb) * 1024 < PEAK_BYTES, (r["rss_kb"] - baseline_kb, msg)
 
 

@@ -229,13 +229,17 @@ def connect(start_plant, fc_factory, *args):
 
 
 def fly(fc, n, controls=lambda k, step: (0.0,) * 4, armed=True, first=None, timeout=5.0):
-    """Answer n steps; returns the steps received (the first one may be given)."""
+    """Answer n steps; returns the steps received (the first one may be given). A step the
+    plant re-sent because this process was slow to answer (0.25 s: a busy machine can
+    deschedule it that long) is skipped, as the answer to it is already on its way."""
     steps = []
     step = first or fc.step(timeout)
     for k in range(n):
         steps.append(step)
         fc.answer(step.time_usec, controls(k, step), armed)
         step = fc.step(timeout)
+        while None not in (step.time_usec, steps[-1].time_usec) and step.time_usec <= steps[-1].time_usec:
+            step = fc.step(timeout)
     steps.append(step)
     return steps
 
