@@ -42,7 +42,8 @@ class Plant:
             text=True, start_new_session=True)
         self.lines: list[str] = []
         self._q: queue.Queue = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
         self.port = self.addr = None
 
     def ready(self):
@@ -53,8 +54,11 @@ class Plant:
         return self
 
     def _read(self):
-        for line in self.proc.stderr:
-            self._q.put(line.rstrip("\n"))
+        try:
+            for line in self.proc.stderr:
+                self._q.put(line.rstrip("\n"))
+        except (ValueError, OSError):       # closed by kill() after a join that timed out
+            pass
         self._q.put(None)
 
     def wait_line(self, pattern, timeout=10.0):
@@ -106,6 +110,7 @@ class Plant:
         try:
             self.proc.wait(timeout=10.0)
         finally:
+            self._reader.join(5.0)          # to the pipe's end, before closing it under the reader
             if self.proc.stderr:
                 self.proc.stderr.close()
 
