@@ -710,7 +710,7 @@ def test_mavsdk_action_set_current_speed_and_do_orbit(tmp_path):
     api_port = free_udp_port()
     gcs = Gcs("udpin:127.0.0.1:0")
     gcs_port = gcs.conn.port.getsockname()[1]
-    north = 40.0 / 111195.0
+    north = 80.0 / 111195.0     # a long leg: set_current_speed may land up to 6 s simulated late
     target = (HOME[0] + north, HOME[1])
     seen = {}
 
@@ -725,7 +725,7 @@ def test_mavsdk_action_set_current_speed_and_do_orbit(tmp_path):
         await wait_ned(sdk, lambda p: p.velocity.north_m_s > 4.9, 20.0, "cruising north at 5 m/s")
         await sdk.action.set_current_speed(2.0)
         await wait_ned(sdk, lambda p: abs(p.velocity.north_m_s - 2.0) < 0.05, 10.0, "north at 2 m/s")
-        seen["slow"] = await wait_ned(sdk, lambda p: p.position.north_m > 25.0, 20.0, "25 m north")
+        seen["slow"] = await wait_ned(sdk, lambda p: p.position.north_m > 50.0, 30.0, "50 m north")
         await first(sdk.telemetry.subscribe_position(),
                     lambda p: horizontal_m(p.latitude_deg, p.longitude_deg, *target) < 0.3, 30.0, "at the target")
         await sdk.action.do_orbit(5.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, target[0], target[1], alt)
