@@ -691,8 +691,9 @@ def test_mavsdk_offboard_attitude_from_the_ground_10_times(tmp_path):
         with sitl_pair(tmp_path, gcs_port, api_port):
             gcs.wait_heartbeat(10.0)
             problems = run_mavsdk(flow, api_port, timeout=400.0)
-            texts = list(gcs.statustexts)
-            ext = [m.landed_state for m in gcs.messages if m.get_type() == "EXTENDED_SYS_STATE"]
+            with gcs.lock:                      # the reader appends while the pair runs on
+                texts = list(gcs.statustexts)
+                ext = [m.landed_state for m in gcs.messages if m.get_type() == "EXTENDED_SYS_STATE"]
     finally:
         gcs.close()
     assert len(rolls) == OFFBOARD_RUNS
