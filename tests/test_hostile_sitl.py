@@ -253,19 +253,21 @@ class FakePlant:
         return M.MAVLink_hil_sensor_message(t_us, 0, 0, -9.81, 0, 0, 0, 0.2, 0, 0.4, 955.0, 0, 488.0, 20.0,
                                             0x1FFF, 0)
 
-    def step(self, t_us):
-        """Send HIL_SENSOR(t_us); the time_usec of the actuator message that answers it, or None."""
+    def step(self, t_us, timeout=5.0):
+        """Send HIL_SENSOR(t_us); the time_usec of the actuator message that answers it within
+        `timeout` s of wall time, or None."""
         self.send(self.sensor(t_us))
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
+        end = time.monotonic() + timeout
+        while True:             # one read at least, however late this process got back to it
             try:
                 self.sock.settimeout(max(0.01, end - time.monotonic()))
                 for m in self.recv():
                     if m.get_type() == "HIL_ACTUATOR_CONTROLS":
                         return m.time_usec
             except socket.timeout:
-                break
-        return None
+                return None
+            if time.monotonic() >= end:
+                return None
 
     def close(self):
         self.sock.close()
@@ -297,7 +299,7 @@ def test_the_flight_controller_survives_a_forged_refusal_and_a_time_jump_mid_fli
         # mid-flight: a refusal of the handshake (the flight controller exited, "refused a
         # control period"), and HIL_SENSOR at 2^62 us (time_boot_ms could not be encoded)
         plant.send(M.MAVLink_command_ack_message(511, M.MAV_RESULT_DENIED, 0, 0, 1, 1))
-        assert plant.step(2 ** 62) is None                                   # dropped, not answered
+        assert plant.step(2 ** 62, timeout=1.0) is None                      # dropped, not answered
         assert plant.step(49 * 2000) == 49 * 2000                             # a re-sent step: re-answered
         for k in range(50, 400):
             assert plant.step(k * 2000) == k * 2000
