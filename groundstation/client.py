@@ -28,6 +28,13 @@ MODES = {"HOLD": (4, 3), "LOITER": (4, 3), "TAKEOFF": (4, 2), "LAND": (4, 6), "R
 MODE_NAMES = {v: k for k, v in MODES.items() if k not in ("LOITER", "RETURN")}
 
 
+def stamp_ms(m) -> int | None:
+    """The vehicle's simulated time a message carries (time_boot_ms), or None; SYSTEM_TIME's
+    time_boot_ms does not count (it pairs the clock with UTC and may run ahead of the streams)."""
+    tb = getattr(m, "time_boot_ms", None)
+    return None if tb is None or m.get_type() == "SYSTEM_TIME" else tb
+
+
 class Gcs:
     def __init__(self, port: int | str, system: int = 255, component: int = 190, heartbeat: bool = True,
                  keep: int = 200000, target: int = 1):
@@ -95,8 +102,8 @@ class Gcs:
                 self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(m.get_msgbuf()))
             with self.lock:
                 t = m.get_type()
-                tb = getattr(m, "time_boot_ms", None)
-                if tb is not None and t != "SYSTEM_TIME":
+                tb = stamp_ms(m)
+                if tb is not None:
                     self.time_boot_ms = max(self.time_boot_ms, tb)
                 self.messages.append(m)
                 self.count += 1
@@ -251,8 +258,8 @@ class Gcs:
         with self.lock:
             ms = self._since(n)
         for m in ms:
-            tb = getattr(m, "time_boot_ms", None)
-            if tb is not None and tb >= end_ms and m.get_type() != "SYSTEM_TIME":
+            tb = stamp_ms(m)
+            if tb is not None and tb >= end_ms:
                 break
             if m.get_type() in types:
                 out.append(m)

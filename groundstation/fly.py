@@ -24,7 +24,7 @@ from quadcommon import mission as mi
 from quadcommon.config import ConfigError, load_file
 from quadcommon.frames import ned_to_enu
 from quadcommon.missionfile import describe, find_mission, load_mission
-from groundstation.client import Gcs, mavlink
+from groundstation.client import Gcs, mavlink, stamp_ms
 from groundstation.launcher import Sitl, SitlConfig, free_udp_port
 from groundstation.flightlog import samples, write_csv
 from groundstation.flightmetrics import metrics
@@ -143,8 +143,8 @@ def fly(gcs: Gcs, plan, quiet: bool, timeout_s: float, ready_timeout_s: float = 
             last_texts = len(gcs.statustexts)
         for m in new:
             t = m.get_type()
-            tb = getattr(m, "time_boot_ms", None)
-            if tb is not None and t != "SYSTEM_TIME" and tb / 1000.0 > t_stream:
+            tb = stamp_ms(m)
+            if tb is not None and tb / 1000.0 > t_stream:
                 t_stream = tb / 1000.0
             if t == "MISSION_ITEM_REACHED" and m.seq not in reached:
                 reached[m.seq] = t_stream

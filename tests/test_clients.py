@@ -186,7 +186,7 @@ class MavProxy:
             if m is not None:
                 return m
             if time.monotonic() > deadline or self.p.poll() is not None:
-                return self.expect(pattern, 0.0, self.mark())
+                pytest.fail(f"MAVProxy console: {command!r} never showed {pattern!r}\n{self.console()}")
 
     def console(self, last: int = 80) -> str:
         with self.cond:

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from groundstation.client import stamp_ms
 from groundstation.missionclient import upload
 from pymavlink.dialects.v20 import common as M
 from quadcommon import mission as mi
@@ -89,6 +90,6 @@ def test_do_change_speed_mid_leg_of_a_mission(pair):
     leg = g._wait_after(n, lambda m: m.seq == 2, "MISSION_CURRENT", 60)
     with g.lock:            # MISSION_CURRENT has no stamp: the newest stamp before it dates it
         ms = g._since(n)
-    t_leg = max(m.time_boot_ms for m in ms[:ms.index(leg)] if hasattr(m, "time_boot_ms"))
+    t_leg = max(t for t in map(stamp_ms, ms[:ms.index(leg)]) if t is not None)
     ref = g._wait_after(n, lambda m: m.time_boot_ms >= t_leg + 3000, "POSITION_TARGET_LOCAL_NED", 60)
     assert math.hypot(ref.vx, ref.vy) == pytest.approx(2.0, abs=1e-3)
