@@ -168,11 +168,13 @@ def test_a_live_gain_change_takes_effect_in_flight_without_a_bump(pair):
         # Table 2's r: the east channel's pre-filter acceleration bound, 2 -> 0.3 m/s^2
         assert math.isclose(g.param_set("ADRC_X_TDR", 0.3), 0.3, rel_tol=1e-6)
         east = [m.y for m in g._since(n) + g.collect("LOCAL_POSITION_NED", 2.0) if m.get_type() == "LOCAL_POSITION_NED"]
-        # no bump in the channel whose gain changed: it holds its point no worse than before
-        # (on the EKF the estimate wanders by centimetres either way; a bump from a reset filter
-        # or observer would be the size of the jump, metres)
+        # no bump in the channel whose gain changed: it holds its point within centimetres, as it
+        # did before (measured: 10-11 mm against 5-11 mm before; 33 mm once on a loaded machine,
+        # still settling from the jump). A bump from a reset filter or observer would be the
+        # size of the jump, metres. (Twice the deviation before, the old band, failed on that
+        # loaded run: the two windows' settling differs by more than the EKF's wander.)
         dev = lambda ys: max(abs(y - sp.target[1]) for y in ys)
-        assert dev(east) < 2.0 * dev(before) + 0.005, (dev(before), dev(east))
+        assert dev(east) < 0.08, (dev(before), dev(east))
         slow = _jump_time(g, sp, -6.0)
     finally:
         sp.close()
